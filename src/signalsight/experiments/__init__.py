@@ -1,0 +1,1 @@
+"""signalsight.experiments"""
