@@ -99,6 +99,12 @@ class TwoRingNetwork:
     net_file: Path
     rings: tuple[RingSpec, RingSpec]
     approaches: tuple[Approach, ...]
+    loops: tuple[tuple[tuple[str, ...], tuple[float, ...]], ...] = ()
+
+    @property
+    def loop_lengths_m(self) -> tuple[float, ...]:
+        """Driven length of each lane loop (ring 0 ccw, ring 0 cw, ring 1 ccw, ring 1 cw)."""
+        return tuple(sum(lengths) for _, lengths in self.loops)
 
     def ring_routes(self, ring: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Edge loops of ring ``ring`` (0 left, 1 right): (counter-clockwise, clockwise)."""
@@ -197,6 +203,7 @@ def build_two_ring_network(directory: Path | None = None) -> TwoRingNetwork:
         # the paper's drivers "do not slow down in turns": no curve speed limit at the corners
         "--junctions.limit-turn-speed", "-1",
         "--tls.default-type", "static",
+        "--precision", "4",  # the default 2 digits would round 16.6667 m/s up to 60.01 km/h
         "--no-warnings", "true",
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -209,4 +216,30 @@ def build_two_ring_network(directory: Path | None = None) -> TwoRingNetwork:
         Approach("west", f"{_edge_id('Rsw', JUNCTION_ID)}_0", 1),  # eastbound, right ring
         Approach("east", f"{_edge_id('Rse', JUNCTION_ID)}_0", 1),  # westbound, right ring
     )
-    return TwoRingNetwork(net_file=net, rings=rings, approaches=approaches)
+    partial = TwoRingNetwork(net_file=net, rings=rings, approaches=approaches)
+    return TwoRingNetwork(net, rings, approaches, _measure_loops(partial))
+
+
+def _measure_loops(
+    network: TwoRingNetwork,
+) -> tuple[tuple[tuple[str, ...], tuple[float, ...]], ...]:
+    """Each lane loop's edges, starting just after the junction, with each edge's length plus the
+    length of the junction-internal lane that follows it (what a vehicle actually drives)."""
+    import sumolib
+
+    net = sumolib.net.readNet(str(network.net_file), withInternal=True)
+    loops = []
+    for ring in (0, 1):
+        for route in network.ring_routes(ring):
+            first = next(k for k, e in enumerate(route) if e.startswith(f"{JUNCTION_ID}_"))
+            edges = route[first:] + route[:first]
+            lengths = []
+            for a, b in zip(edges, edges[1:] + edges[:1], strict=True):
+                edge = net.getEdge(a)
+                length = edge.getLength()
+                for conn in edge.getConnections(net.getEdge(b)):
+                    if conn.getViaLaneID():
+                        length += net.getLane(conn.getViaLaneID()).getLength()
+                lengths.append(length)
+            loops.append((edges, tuple(lengths)))
+    return tuple(loops)

@@ -1,0 +1,199 @@
+"""Experiments 1 and 2 of the paper: every group under fixed-time and smart control.
+
+The 8 table rows are 7 distinct simulations per controller (group 0.150 of experiment 1 and 50/50 of
+experiment 2 are the same 35/37 scenario), run in a process pool (libsumo allows one simulation per
+process). Results do not depend on the pool: each run is fully determined by its scenario and config.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from signalsight.experiments.paper import PaperGroup, paper_groups
+from signalsight.sim.network import TwoRingNetwork, build_two_ring_network
+from signalsight.sim.runner import RunConfig, RunResult, run_ring
+from signalsight.sim.scenario import RingScenario
+
+__all__ = ["Job", "Reproduction", "provenance", "reproduce", "row_for", "run_jobs"]
+
+CONTROLLERS = ("fixed", "smart")
+
+
+@dataclass(frozen=True)
+class Job:
+    scenario: RingScenario
+    config: RunConfig
+
+    @property
+    def key(self) -> tuple[int, int, tuple[float, ...] | None, str, str]:
+        c = self.config
+        return (self.scenario.left, self.scenario.right, c.fixed_greens_s, c.controller, c.sensor)
+
+
+def _run_job(args: tuple[Job, TwoRingNetwork]) -> tuple[Job, RunResult]:
+    job, network = args
+    return job, run_ring(job.scenario, network, job.config)
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    network: TwoRingNetwork,
+    *,
+    workers: int = 0,
+    progress: Callable[[int, int, Job], None] | None = None,
+) -> dict[tuple[Any, ...], RunResult]:
+    """Run ``jobs`` (serially when ``workers`` is 1, else in a pool of ``workers`` processes;
+    0 means one per CPU core). Returns results keyed by :attr:`Job.key`."""
+    unique = list({j.key: j for j in jobs}.values())
+    n_workers = workers or min(len(unique), os.cpu_count() or 1)
+    results: dict[tuple[Any, ...], RunResult] = {}
+    done = 0
+    if n_workers <= 1:
+        for job in unique:
+            results[job.key] = run_ring(job.scenario, network, job.config)
+            done += 1
+            if progress:
+                progress(done, len(unique), job)
+        return results
+    with ProcessPoolExecutor(max_workers=n_workers) as pool:
+        futures = [pool.submit(_run_job, (job, network)) for job in unique]
+        for fut in as_completed(futures):
+            job, result = fut.result()
+            results[job.key] = result
+            done += 1
+            if progress:
+                progress(done, len(unique), job)
+    return results
+
+
+def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
+    """One machine-readable row (names are stable: other tools read them)."""
+    m = result.metrics
+    controller = result.config.controller
+    row: dict[str, Any] = {
+        "experiment": group.experiment if group else None,
+        "group": group.group if group else result.label,
+        "left": result.left,
+        "right": result.right,
+        "controller": controller,
+        "sensor": result.config.sensor,
+        "avg_speed_kmh": m.avg_speed_kmh,
+        "time_lost_per_pass_s": m.time_lost_per_pass_s,
+        "sumo_time_loss_per_pass_s": m.sumo_time_loss_per_pass_s,
+        "paper_avg_speed_kmh": group.paper_value(controller, "avg_speed_kmh") if group else None,
+        "paper_time_lost_per_pass_s": group.paper_value(controller, "time_lost_s") if group else None,
+        "stops_per_pass": m.stops_per_pass,
+        "waiting_time_per_pass_s": m.waiting_time_per_pass_s,
+        "passes": m.passes,
+        "vehicles": m.vehicles,
+        "initial_greens_s": list(result.greens_s),
+        "mean_cycle_s": result.to_dict()["mean_cycle_s"],
+        "n_cycles": len(result.cycles),
+        "duration_s": result.config.duration_s,
+        "seed": result.config.seed,
+        "qmax_veh_h": result.config.qmax_veh_h,
+        "formula": result.config.formula if controller == "smart" else None,
+        "wall_s": result.wall_s,
+    }
+    return row
+
+
+def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """What produced a result: the command, package versions, Python and platform."""
+    versions = {}
+    for pkg in ("signalsight", "eclipse-sumo", "libsumo", "sumolib", "numpy", "scipy"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = None
+    return {
+        "command": " ".join(["signalsight", *(argv if argv is not None else sys.argv[1:])]),
+        "versions": versions,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }
+
+
+@dataclass
+class Reproduction:
+    rows: list[dict[str, Any]]
+    results: dict[tuple[Any, ...], RunResult]
+    seed: int
+    duration_s: float
+    qmax_veh_h: float
+    qmax_source: str
+    formula: str
+    wall_s: float
+
+    def to_dict(self, argv: Sequence[str] | None = None) -> dict[str, Any]:
+        return {
+            "seed": self.seed,
+            "duration_s": self.duration_s,
+            "qmax_veh_h": self.qmax_veh_h,
+            "qmax_source": self.qmax_source,
+            "formula": self.formula,
+            "wall_s": self.wall_s,
+            "provenance": provenance(argv),
+            "rows": self.rows,
+        }
+
+
+def reproduce(
+    *,
+    base: RunConfig,
+    experiments: Sequence[int] = (1, 2),
+    workers: int = 0,
+    network: TwoRingNetwork | None = None,
+    progress: Callable[[int, int, Job], None] | None = None,
+) -> Reproduction:
+    """Run the paper's groups under both controllers; rows in the paper's table order."""
+    started = time.perf_counter()
+    net = network or build_two_ring_network()
+    groups = [g for g in paper_groups() if g.experiment in experiments]
+    plan: list[tuple[PaperGroup, Job]] = []
+    for g in groups:
+        scenario = RingScenario(g.left, g.right, label=g.group)
+        for controller in CONTROLLERS:
+            cfg = replace(base, controller=controller, fixed_greens_s=g.fixed_greens_s)
+            plan.append((g, Job(scenario, cfg)))
+    results = run_jobs([job for _, job in plan], net, workers=workers, progress=progress)
+    rows = [row_for(g, results[job.key]) for g, job in plan]
+    return Reproduction(
+        rows=rows,
+        results=results,
+        seed=base.seed,
+        duration_s=base.duration_s,
+        qmax_veh_h=base.qmax_veh_h,
+        qmax_source=base.qmax_source,
+        formula=base.formula,
+        wall_s=time.perf_counter() - started,
+    )
+
+
+def write_outputs(rep: Reproduction, out: Path, argv: Sequence[str] | None = None) -> list[Path]:
+    """results.json, results.csv and the performance figures into ``out``."""
+    import json
+
+    import pandas as pd
+
+    from signalsight.experiments.report import performance_figures
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    path = out / "results.json"
+    path.write_text(json.dumps(rep.to_dict(argv), indent=2) + "\n", encoding="utf-8")
+    written.append(path)
+    path = out / "results.csv"
+    pd.DataFrame(rep.rows).drop(columns=["initial_greens_s"]).to_csv(path, index=False)
+    written.append(path)
+    written.extend(performance_figures(rep.rows, out))
+    return written

@@ -1,0 +1,98 @@
+import pytest
+from numpy.testing import assert_allclose
+
+from signalsight.control.controllers import FixedTimeController, WebsterConfig, WebsterController
+from signalsight.control.signal import SignalSequencer
+from signalsight.control.timing import TimingRules
+from signalsight.traffic.measurements import Measurements
+from signalsight.traffic.webster import plan_greens
+
+ROADS = (("n", "s"), ("e", "w"))
+
+
+class NullHead:
+    def apply(self, state):
+        pass
+
+
+def drive(controller, arrivals, duration_s, dt=1.0):
+    """Run a controller through a sequencer; ``arrivals(t)`` gives counts per lane at tick t."""
+    seq = SignalSequencer(NullHead(), TimingRules())
+    state = seq.start(0.0)
+    t_prev = 0.0
+    for k in range(1, int(duration_s / dt) + 1):
+        t = k * dt
+        m = Measurements(t_s=t, since_s=t_prev, counts=arrivals(t))
+        state = seq.step(t, controller.decide(t, m, state))
+        t_prev = t
+    return seq
+
+
+def greens_of(seq):
+    tr = seq.transitions
+    return [
+        (tr[i].state.stage, tr[i + 1].t_s - tr[i].t_s)
+        for i in range(len(tr) - 1)
+        if tr[i].state.interval.value == "green"
+    ]
+
+
+def test_fixed_time_serves_its_greens():
+    seq = drive(FixedTimeController([20.0, 10.0], tick_s=1.0), lambda t: {}, 200)
+    assert greens_of(seq)[:4] == [(0, 20.0), (1, 10.0), (0, 20.0), (1, 10.0)]
+
+
+def test_fixed_time_rejects_bad_greens():
+    with pytest.raises(ValueError, match="green time > 0"):
+        FixedTimeController([20.0, 0.0])
+
+
+def every(period_s, lane):
+    return lambda t: {lane: 1} if t % period_s == 0 else {}
+
+
+def test_webster_starts_from_initial_greens_then_plans_from_window_flows():
+    # lane n: one vehicle every 4 s (900 veh/h); lane s quieter; road B: one every 10 s on e
+    def arrivals(t):
+        c = {}
+        if t % 4 == 0:
+            c["n"] = 1
+        if t % 8 == 0:
+            c["s"] = 1
+        if t % 10 == 0:
+            c["e"] = 1
+        return c
+
+    ctl = WebsterController(WebsterConfig(ROADS, (30.0, 30.0), qmax_veh_h=1800.0), tick_s=1.0)
+    seq = drive(ctl, arrivals, 600)
+    greens = greens_of(seq)
+    # cycle 1 and road A's second green use the initial greens (no complete window of A yet)
+    assert greens[:3] == [(0, 30.0), (1, 30.0), (0, 30.0)]
+    first = next(h for h in ctl.history if h.plan is not None)
+    # the road's flow is the larger lane's: n at 900 veh/h, e at 360 veh/h
+    assert_allclose(first.flows_veh_h[0], 900.0, rtol=0.05)
+    assert_allclose(first.flows_veh_h[1], 360.0, rtol=0.05)
+    expected = plan_greens([900 / 1800, 360 / 1800], 12.0, formula="paper")
+    assert_allclose(first.plan.greens_s, expected.greens_s, rtol=0.1)
+    # the windows of one road are back to back: amber start -> next green end
+    road_a = [h.window for h in ctl.history if h.road == 0]
+    for a, b in zip(road_a, road_a[1:], strict=False):
+        assert a.end_s == b.start_s
+
+
+def test_webster_gives_min_green_to_an_empty_road_and_never_starves_it():
+    ctl = WebsterController(WebsterConfig(ROADS, (20.0, 20.0), qmax_veh_h=1800.0), tick_s=1.0)
+    seq = drive(ctl, every(3, "n"), 900)
+    later = greens_of(seq)[6:]
+    assert later, "expected several cycles"
+    assert all(g >= TimingRules().min_green_s for _, g in later)
+    assert {stage for stage, _ in later} == {0, 1}
+
+
+def test_webster_config_validates():
+    with pytest.raises(ValueError, match="one lane group per phase"):
+        WebsterConfig((("n",),), (10.0,))
+    with pytest.raises(ValueError, match="initial greens"):
+        WebsterConfig(ROADS, (10.0,))
+    with pytest.raises(ValueError, match="maximum flow"):
+        WebsterConfig(ROADS, (10.0, 10.0), qmax_veh_h=0.0)
