@@ -1,3 +1,5 @@
+import itertools
+
 import pytest
 from numpy.testing import assert_allclose
 
@@ -76,7 +78,7 @@ def test_webster_starts_from_initial_greens_then_plans_from_window_flows():
     assert_allclose(first.plan.greens_s, expected.greens_s, rtol=0.1)
     # the windows of one road are back to back: amber start -> next green end
     road_a = [h.window for h in ctl.history if h.road == 0]
-    for a, b in zip(road_a, road_a[1:], strict=False):
+    for a, b in itertools.pairwise(road_a):
         assert a.end_s == b.start_s
 
 

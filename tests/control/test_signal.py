@@ -42,7 +42,10 @@ def test_full_cycle_step_sequence():
         (1, "green"),  # t=9: end requested before min green 2 s: held
     ]
     assert [s.interval for s in head.applied] == [
-        Interval.GREEN, Interval.AMBER, Interval.ALL_RED, Interval.GREEN
+        Interval.GREEN,
+        Interval.AMBER,
+        Interval.ALL_RED,
+        Interval.GREEN,
     ]
 
 
@@ -66,7 +69,10 @@ def test_phases_rotate():
     trace = run(seq, [END_GREEN] * 12)
     # green 1 s, amber 1 s, all-red 1 s: a new green every 3 ticks, alternating roads
     assert [(t, stage) for t, stage, i in trace if i == "green"] == [
-        (3.0, 1), (6.0, 0), (9.0, 1), (12.0, 0)
+        (3.0, 1),
+        (6.0, 0),
+        (9.0, 1),
+        (12.0, 0),
     ]
 
 
@@ -81,7 +87,9 @@ def test_step_before_start_is_an_error():
     [
         pytest.param({"amber_s": 0}, "amber > 0", id="no-amber"),
         pytest.param({"all_red_s": -1}, "all-red >= 0", id="negative-all-red"),
-        pytest.param({"min_green_s": 10, "max_green_s": 5}, "min_green_s <= max_green_s", id="min>max"),
+        pytest.param(
+            {"min_green_s": 10, "max_green_s": 5}, "min_green_s <= max_green_s", id="min>max"
+        ),
         pytest.param({"n_phases": 1}, ">= 2 phases", id="one-phase"),
     ],
 )

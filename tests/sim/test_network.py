@@ -22,7 +22,9 @@ def test_one_signalised_junction_and_a_bridge(network):
     net = sumolib.net.readNet(str(network.net_file))
     assert [t.getID() for t in net.getTrafficLights()] == [JUNCTION_ID]
     # the second crossing (380, 760) has no node: the rings pass over each other there
-    assert all(abs(n.getCoord()[0] - 380) > 1 or abs(n.getCoord()[1] - 760) > 1 for n in net.getNodes())
+    assert all(
+        abs(n.getCoord()[0] - 380) > 1 or abs(n.getCoord()[1] - 760) > 1 for n in net.getNodes()
+    )
     j = net.getNode(JUNCTION_ID)
     assert len(j.getIncoming()) == 4 and len(j.getOutgoing()) == 4
 

@@ -1,9 +1,9 @@
 import pytest
 
+from signalsight.control.timing import TimingRules
 from signalsight.sim.network import build_two_ring_network
 from signalsight.sim.runner import RunConfig, design_greens_s, run_ring
 from signalsight.sim.scenario import RingScenario
-from signalsight.control.timing import TimingRules
 
 pytestmark = pytest.mark.sumo
 

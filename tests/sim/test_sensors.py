@@ -8,8 +8,15 @@ from signalsight.sim.sensors import LaneExitCounter
     [
         pytest.param([{"a": ["1"]}, {"a": ["1"]}, {"a": []}], [0, 0, 1], 1, id="clean-pass"),
         pytest.param([{"a": ["1", "2"]}, {"a": ["2"]}, {"a": []}], [0, 1, 1], 2, id="two-in-a-row"),
-        pytest.param([{"a": ["1"]}, {"a": ["1", "2"]}, {"a": ["2"]}], [0, 0, 1], 1, id="enter-and-leave"),
-        pytest.param([{"a": []}, {"a": ["1"]}, {}, {"a": ["1"]}, {}], [0, 0, 1, 0, 1], 2, id="lap-counts-again"),
+        pytest.param(
+            [{"a": ["1"]}, {"a": ["1", "2"]}, {"a": ["2"]}], [0, 0, 1], 1, id="enter-and-leave"
+        ),
+        pytest.param(
+            [{"a": []}, {"a": ["1"]}, {}, {"a": ["1"]}, {}],
+            [0, 0, 1, 0, 1],
+            2,
+            id="lap-counts-again",
+        ),
         pytest.param([{"a": ["1"]}] * 4, [0, 0, 0, 0], 0, id="waiting-at-red"),
     ],
 )

@@ -8,7 +8,9 @@ CASES = [(g, c) for g in paper_groups() for c in ("fixed", "smart")]
 
 
 @pytest.mark.reference
-@pytest.mark.parametrize(("group", "controller"), CASES, ids=[f"{g.experiment}-{g.group}-{c}" for g, c in CASES])
+@pytest.mark.parametrize(
+    ("group", "controller"), CASES, ids=[f"{g.experiment}-{g.group}-{c}" for g, c in CASES]
+)
 def test_eqs_10_to_12_reproduce_tables_vii_viii_from_tables_v_vi(group, controller):
     row = group.paper[controller]
     m = paper_measures(row["avg_speed_kmh"], row["sim_min"] * 60)

@@ -58,7 +58,9 @@ def test_green_splits_follow_ratios():
         pytest.param([0.3, 0.0], "paper", (13.714286, 5.0), ("clamped",), id="one-zero-flow"),
         pytest.param([0.5, 0.5], "paper", (54.0, 54.0), ("oversaturated",), id="y-equals-1"),
         pytest.param([0.8, 0.7], "paper", (57.6, 50.4), ("oversaturated",), id="y-above-1"),
-        pytest.param([0.5, 0.47], "webster", (55.670103, 52.329897), ("oversaturated",), id="y-0.97"),
+        pytest.param(
+            [0.5, 0.47], "webster", (55.670103, 52.329897), ("oversaturated",), id="y-0.97"
+        ),
         pytest.param([0.46, 0.46], "paper", (54.0, 54.0), ("clamped",), id="cycle-capped"),
         pytest.param([0.85, 0.05], "paper", (60.0, 6.0), ("clamped",), id="max-green"),
     ],

@@ -177,7 +177,9 @@ class WebsterController:
         self._flows_veh_h[road] = window.max_flow_veh_s() * 3600.0
         plan = None
         if all(f is not None for f in self._flows_veh_h):
-            ratios = [flow_ratio(f, self.config.qmax_veh_h) for f in self._flows_veh_h if f is not None]
+            ratios = [
+                flow_ratio(f, self.config.qmax_veh_h) for f in self._flows_veh_h if f is not None
+            ]
             plan = plan_greens(
                 ratios,
                 self.config.rules.lost_time_s,

@@ -14,7 +14,15 @@ from typing import Protocol
 
 from signalsight.control.timing import TimingRules
 
-__all__ = ["HOLD", "END_GREEN", "Decision", "Interval", "SignalHead", "SignalSequencer", "SignalState"]
+__all__ = [
+    "END_GREEN",
+    "HOLD",
+    "Decision",
+    "Interval",
+    "SignalHead",
+    "SignalSequencer",
+    "SignalState",
+]
 
 _EPS = 1e-9
 

@@ -46,34 +46,57 @@ def _fmt(x: float | None, digits: int = 3) -> str:
 
 
 def _pct(x: float | None) -> str:
-    return "—" if x is None else f"{x:+.1f} %"
+    return "—" if x is None else f"{x:+.1f}%"
 
 
-def _table_rows(rows: Sequence[dict[str, Any]], experiment: int, kind: str) -> tuple[list[str], list[list[str]]]:
+def _table_rows(
+    rows: Sequence[dict[str, Any]], experiment: int, kind: str
+) -> tuple[list[str], list[list[str]]]:
     pairs = _pairs(rows, experiment)
     label = "flow (veh/s)" if experiment == 1 else "flow ratio"
     if kind == "speed":
-        header = [label, "paper fixed", "ours fixed", "paper smart", "ours smart",
-                  "paper change", "ours change"]
+        header = [
+            label,
+            "paper fixed",
+            "ours fixed",
+            "paper smart",
+            "ours smart",
+            "paper change",
+            "ours change",
+        ]
         body = [
             [
                 f["group"],
-                _fmt(f["paper_avg_speed_kmh"]), _fmt(f["avg_speed_kmh"]),
-                _fmt(s["paper_avg_speed_kmh"]), _fmt(s["avg_speed_kmh"]),
+                _fmt(f["paper_avg_speed_kmh"]),
+                _fmt(f["avg_speed_kmh"]),
+                _fmt(s["paper_avg_speed_kmh"]),
+                _fmt(s["avg_speed_kmh"]),
                 _pct(change_pct(f["paper_avg_speed_kmh"], s["paper_avg_speed_kmh"])),
                 _pct(change_pct(f["avg_speed_kmh"], s["avg_speed_kmh"])),
             ]
             for f, s in pairs
         ]
     else:
-        header = [label, "paper fixed", "ours fixed", "ours fixed SUMO", "paper smart",
-                  "ours smart", "ours smart SUMO", "paper change", "ours change", "ours change SUMO"]
+        header = [
+            label,
+            "paper fixed",
+            "ours fixed",
+            "SUMO fixed",
+            "paper smart",
+            "ours smart",
+            "SUMO smart",
+            "paper change",
+            "ours change",
+            "SUMO change",
+        ]
         body = [
             [
                 f["group"],
-                _fmt(f["paper_time_lost_per_pass_s"]), _fmt(f["time_lost_per_pass_s"]),
+                _fmt(f["paper_time_lost_per_pass_s"]),
+                _fmt(f["time_lost_per_pass_s"]),
                 _fmt(f["sumo_time_loss_per_pass_s"]),
-                _fmt(s["paper_time_lost_per_pass_s"]), _fmt(s["time_lost_per_pass_s"]),
+                _fmt(s["paper_time_lost_per_pass_s"]),
+                _fmt(s["time_lost_per_pass_s"]),
                 _fmt(s["sumo_time_loss_per_pass_s"]),
                 _pct(change_pct(f["paper_time_lost_per_pass_s"], s["paper_time_lost_per_pass_s"])),
                 _pct(change_pct(f["time_lost_per_pass_s"], s["time_lost_per_pass_s"])),
@@ -116,7 +139,7 @@ def markdown_tables(rows: Sequence[dict[str, Any]]) -> str:
 
 
 def performance_figures(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
-    """The paper's Figs. "performance" 1 and 2: time lost per pass, fixed vs smart, paper and ours."""
+    """The paper's Figs. "performance" 1 and 2: time lost per pass, fixed vs smart, both sources."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -135,14 +158,32 @@ def performance_figures(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]
             ("paper smart", [s["paper_time_lost_per_pass_s"] for _, s in pairs], "#616161", ""),
             ("ours fixed (eq. 12)", [f["time_lost_per_pass_s"] for f, _ in pairs], "#ef8a62", "//"),
             ("ours smart (eq. 12)", [s["time_lost_per_pass_s"] for _, s in pairs], "#67a9cf", "//"),
-            ("ours fixed (SUMO)", [f["sumo_time_loss_per_pass_s"] for f, _ in pairs], "#b2182b", ""),
-            ("ours smart (SUMO)", [s["sumo_time_loss_per_pass_s"] for _, s in pairs], "#2166ac", ""),
+            (
+                "ours fixed (SUMO)",
+                [f["sumo_time_loss_per_pass_s"] for f, _ in pairs],
+                "#b2182b",
+                "",
+            ),
+            (
+                "ours smart (SUMO)",
+                [s["sumo_time_loss_per_pass_s"] for _, s in pairs],
+                "#2166ac",
+                "",
+            ),
         ]
         width = 0.8 / len(series)
         fig, ax = plt.subplots(figsize=(9, 4.5), dpi=120)
         for i, (name, values, color, hatch) in enumerate(series):
-            ax.bar(x + (i - (len(series) - 1) / 2) * width, values, width, label=name, color=color,
-                   hatch=hatch, edgecolor="white" if not hatch else "black", linewidth=0.4)
+            ax.bar(
+                x + (i - (len(series) - 1) / 2) * width,
+                values,
+                width,
+                label=name,
+                color=color,
+                hatch=hatch,
+                edgecolor="white" if not hatch else "black",
+                linewidth=0.4,
+            )
         ax.set_xticks(x, labels)
         ax.set_xlabel("flow (veh/s)" if experiment == 1 else "flow ratio left / right")
         ax.set_ylabel("average time lost per junction pass (s)")

@@ -2,7 +2,7 @@
 
 The 8 table rows are 7 distinct simulations per controller (group 0.150 of experiment 1 and 50/50 of
 experiment 2 are the same 35/37 scenario), run in a process pool (libsumo allows one simulation per
-process). Results do not depend on the pool: each run is fully determined by its scenario and config.
+process). Results do not depend on the pool: a run is fully determined by its scenario and config.
 """
 
 from __future__ import annotations
@@ -90,7 +90,9 @@ def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
         "time_lost_per_pass_s": m.time_lost_per_pass_s,
         "sumo_time_loss_per_pass_s": m.sumo_time_loss_per_pass_s,
         "paper_avg_speed_kmh": group.paper_value(controller, "avg_speed_kmh") if group else None,
-        "paper_time_lost_per_pass_s": group.paper_value(controller, "time_lost_s") if group else None,
+        "paper_time_lost_per_pass_s": group.paper_value(controller, "time_lost_s")
+        if group
+        else None,
         "stops_per_pass": m.stops_per_pass,
         "waiting_time_per_pass_s": m.waiting_time_per_pass_s,
         "passes": m.passes,
@@ -109,7 +111,7 @@ def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
 
 def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """What produced a result: the command, package versions, Python and platform."""
-    versions = {}
+    versions: dict[str, str | None] = {}
     for pkg in ("signalsight", "eclipse-sumo", "libsumo", "sumolib", "numpy", "scipy"):
         try:
             versions[pkg] = metadata.version(pkg)

@@ -66,7 +66,9 @@ class MetricsCollector:
         self._waiting_s += len(halted_now) * self._step_s
         self._halted = halted_now
 
-    def finish(self, *, passes: int, passes_per_lane: dict[str, int], duration_s: float) -> RunMetrics:
+    def finish(
+        self, *, passes: int, passes_per_lane: dict[str, int], duration_s: float
+    ) -> RunMetrics:
         v = self._sumo.vehicle
         ids = v.getIDList()
         time_loss = sum(v.getTimeLoss(vid) for vid in ids)

@@ -67,13 +67,23 @@ class RingSpec:
 # Counter-clockwise order. Road A (phase 0) is the left ring, road B (phase 1) the right ring.
 LEFT_RING = RingSpec(
     "left",
-    (("Lsw", 0.0, 0.0), ("Lse", 760.0, 0.0), (JUNCTION_ID, 760.0, 380.0), ("Lne", 760.0, 760.0),
-     ("Lnw", 0.0, 760.0)),
+    (
+        ("Lsw", 0.0, 0.0),
+        ("Lse", 760.0, 0.0),
+        (JUNCTION_ID, 760.0, 380.0),
+        ("Lne", 760.0, 760.0),
+        ("Lnw", 0.0, 760.0),
+    ),
 )
 RIGHT_RING = RingSpec(
     "right",
-    (("Rsw", 380.0, 380.0), (JUNCTION_ID, 760.0, 380.0), ("Rse", 1180.0, 380.0),
-     ("Rne", 1180.0, 1180.0), ("Rnw", 380.0, 1180.0)),
+    (
+        ("Rsw", 380.0, 380.0),
+        (JUNCTION_ID, 760.0, 380.0),
+        ("Rse", 1180.0, 380.0),
+        ("Rne", 1180.0, 1180.0),
+        ("Rnw", 380.0, 1180.0),
+    ),
 )
 
 
@@ -188,23 +198,34 @@ def build_two_ring_network(directory: Path | None = None) -> TwoRingNetwork:
     Raises:
         RuntimeError: netconvert is missing or fails (its message is included).
     """
-    out = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="signalsight-"))
+    out = (
+        Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="signalsight-"))
+    )
     out.mkdir(parents=True, exist_ok=True)
     rings = (LEFT_RING, RIGHT_RING)
     nod, edg, con = _write_plain_xml(out, rings)
     net = out / "rings.net.xml"
     cmd = [
         sumo_binary("netconvert"),
-        "--node-files", str(nod),
-        "--edge-files", str(edg),
-        "--connection-files", str(con),
-        "--output-file", str(net),
-        "--no-turnarounds", "true",
+        "--node-files",
+        str(nod),
+        "--edge-files",
+        str(edg),
+        "--connection-files",
+        str(con),
+        "--output-file",
+        str(net),
+        "--no-turnarounds",
+        "true",
         # the paper's drivers "do not slow down in turns": no curve speed limit at the corners
-        "--junctions.limit-turn-speed", "-1",
-        "--tls.default-type", "static",
-        "--precision", "4",  # the default 2 digits would round 16.6667 m/s up to 60.01 km/h
-        "--no-warnings", "true",
+        "--junctions.limit-turn-speed",
+        "-1",
+        "--tls.default-type",
+        "static",
+        "--precision",
+        "4",  # the default 2 digits would round 16.6667 m/s up to 60.01 km/h
+        "--no-warnings",
+        "true",
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:

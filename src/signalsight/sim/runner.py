@@ -30,7 +30,13 @@ from signalsight.control.signal import Interval, SignalSequencer, SignalState
 from signalsight.control.timing import TimingRules
 from signalsight.sim.metrics import MetricsCollector, RunMetrics
 from signalsight.sim.network import JUNCTION_ID, SPEED_LIMIT_MS, TwoRingNetwork, sumo_binary
-from signalsight.sim.scenario import RingScenario, laps_needed, place_vehicles, split_even, write_routes
+from signalsight.sim.scenario import (
+    RingScenario,
+    laps_needed,
+    place_vehicles,
+    split_even,
+    write_routes,
+)
 from signalsight.sim.sensors import GroundTruthSensor
 from signalsight.sim.sumo import import_libsumo
 from signalsight.traffic.webster import flow_ratio, plan_greens
@@ -137,7 +143,9 @@ class SumoSignalHead:
                 raise RuntimeError(f"traffic light {tls_id!r} link {index} controls no connection")
             incoming = group[0][0]
             if incoming not in lane_road:
-                raise RuntimeError(f"link {index} of {tls_id!r} comes from unknown lane {incoming!r}")
+                raise RuntimeError(
+                    f"link {index} of {tls_id!r} comes from unknown lane {incoming!r}"
+                )
             self._link_roads.append(lane_road[incoming])
         self.last_state = ""
 
@@ -245,14 +253,22 @@ def run_ring(
     sumo.start(
         [
             sumo_binary("sumo"),
-            "--net-file", str(network.net_file),
-            "--route-files", str(routes),
-            "--step-length", str(config.step_s),
-            "--seed", str(config.seed),
-            "--time-to-teleport", "-1",  # no vehicle may jump a queue
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
+            "--net-file",
+            str(network.net_file),
+            "--route-files",
+            str(routes),
+            "--step-length",
+            str(config.step_s),
+            "--seed",
+            str(config.seed),
+            "--time-to-teleport",
+            "-1",  # no vehicle may jump a queue
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--duration-log.disable",
+            "true",
         ]
     )
     try:
@@ -261,7 +277,7 @@ def run_ring(
         sensor = GroundTruthSensor(sumo, lanes)
         truth = GroundTruthSensor(sumo, lanes)  # evaluation only: passes per lane
         metrics = MetricsCollector(sumo, config.step_s)
-        n_steps = int(round(config.duration_s / config.step_s))
+        n_steps = round(config.duration_s / config.step_s)
         state = sequencer.start(0.0)
         for k in range(n_steps):
             t = k * config.step_s
@@ -274,13 +290,16 @@ def run_ring(
             if on_step is not None:
                 on_step(t + config.step_s, sumo)
         result_metrics = metrics.finish(
-            passes=sum(truth.totals.values()), passes_per_lane=truth.totals,
+            passes=sum(truth.totals.values()),
+            passes_per_lane=truth.totals,
             duration_s=n_steps * config.step_s,
         )
     finally:
         sumo.close()
     wall = time.perf_counter() - started
-    transitions = [(tr.t_s, tr.state.stage, tr.state.interval.value) for tr in sequencer.transitions]
+    transitions = [
+        (tr.t_s, tr.state.stage, tr.state.interval.value) for tr in sequencer.transitions
+    ]
     plans = [p.to_dict() for p in getattr(controller, "history", [])]
     return RunResult(
         left=scenario.left,

@@ -131,7 +131,8 @@ def place_vehicles(
             side = "left" if ring == 0 else "right"
             raise ValueError(
                 f"{count} vehicles do not fit in one direction of the {side} ring "
-                f"({loop_m:.0f} m holds at most {fit} at {VEHICLE_LENGTH_M + VEHICLE_MIN_GAP_M:.3f} m "
+                f"({loop_m:.0f} m holds at most {fit} at "
+                f"{VEHICLE_LENGTH_M + VEHICLE_MIN_GAP_M:.3f} m "
                 f"each); {side} amount {scenario.amounts[ring]} is too many"
             )
         spacing = loop_m / count

@@ -34,7 +34,7 @@ class LaneExitCounter:
         self.total: dict[str, int] = dict.fromkeys(self.lanes, 0)
 
     def update(self, on_lane: Mapping[str, Iterable[str]]) -> dict[str, int]:
-        """Take the vehicle ids now on each lane; return how many left each lane since the last call."""
+        """Take the vehicle ids now on each lane; return how many left each lane since last call."""
         counts: dict[str, int] = {}
         for lane in self.lanes:
             now = frozenset(on_lane.get(lane, ()))

@@ -42,7 +42,11 @@ class PaperMeasures:
 
 
 def paper_measures(
-    avg_speed_kmh: float, sim_time_s: float, *, speed_limit_kmh: float = 60.0, lap_time_s: float = 180.0
+    avg_speed_kmh: float,
+    sim_time_s: float,
+    *,
+    speed_limit_kmh: float = 60.0,
+    lap_time_s: float = 180.0,
 ) -> PaperMeasures:
     """Eqs. (10)–(12) from an average speed (eq. 9) and a simulation length.
 

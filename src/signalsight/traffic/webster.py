@@ -217,7 +217,9 @@ def plan_greens(
         ideal = cycle_paper_s(y_sum, lost_s) if formula == "paper" else math.inf
         cycle = lim.max_cycle_s
     else:
-        ideal = cycle_paper_s(y_sum, lost_s) if formula == "paper" else cycle_webster_s(y_sum, lost_s)
+        ideal = (
+            cycle_paper_s(y_sum, lost_s) if formula == "paper" else cycle_webster_s(y_sum, lost_s)
+        )
         cycle = min(ideal, lim.max_cycle_s)
     raw = green_splits_s(ys, cycle, lost_s) if cycle > lost_s else tuple(0.0 for _ in ys)
     greens = tuple(min(max(g, lim.min_green_s), lim.max_green_s) for g in raw)

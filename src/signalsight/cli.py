@@ -1,0 +1,286 @@
+"""The ``signalsight`` command.
+
+Every subcommand turns bad input into one line on stderr and exit status 2 (never a traceback).
+With ``--json`` stdout holds only JSON; progress and logs go to stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from typer.exceptions import TyperException
+
+from signalsight import __version__
+
+app = typer.Typer(
+    name="signalsight",
+    help=(
+        "Traffic-camera images to traffic-signal timings. Reproduces 'Intelligent Traffic Signal "
+        "Control System by Using Image Information' in Eclipse SUMO: the paper's two-ring map, "
+        "fixed-time vs smart (Webster) control, Tables V-VIII."
+    ),
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+err = Console(stderr=True)
+log = logging.getLogger("signalsight")
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=err,
+        transient=False,
+    )
+
+
+def parse_qmax(spec: str) -> tuple[float, str]:
+    """``--qmax``: ``paper`` (1679 veh/h), ``calibrated`` (our Greenshields fit) or a number."""
+    from signalsight.experiments.calibrate import resolve_qmax
+
+    choice = resolve_qmax(spec)
+    return choice.qmax_veh_h, choice.source
+
+
+def _parse_greens(text: str | None) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--greens expects two numbers like '25.3,25.4', got {text!r}") from None
+    if len(values) != 2 or not all(math.isfinite(v) and v > 0 for v in values):
+        raise ValueError(f"--greens expects two green times > 0 s like '25.3,25.4', got {text!r}")
+    return values
+
+
+QmaxOpt = Annotated[
+    str,
+    typer.Option(
+        "--qmax",
+        help="Maximum flow per lane for the flow ratios: 'paper' (1679 veh/h, the paper's map), "
+        "'calibrated' (our Greenshields fit of this SUMO replica) or a number in veh/h.",
+    ),
+]
+DurationOpt = Annotated[
+    float, typer.Option("--duration", help="Simulated seconds per run (same for both controllers).")
+]
+SeedOpt = Annotated[int, typer.Option("--seed", help="SUMO seed and phase of the even placement.")]
+FormulaOpt = Annotated[
+    str,
+    typer.Option(
+        "--formula",
+        help="Smart controller's cycle formula: 'paper' (C0 = 1.5L/|1-Y|, eq. 7) or 'webster' "
+        "(C0 = (1.5L+5)/(1-Y)).",
+    ),
+]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON only.")]
+
+
+@app.command()
+def reproduce(
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Write results.json, results.csv and figures here.")
+    ] = None,
+    qmax: QmaxOpt = "paper",
+    duration: DurationOpt = 900.0,
+    seed: SeedOpt = 0,
+    formula: FormulaOpt = "paper",
+    experiment: Annotated[
+        list[int] | None, typer.Option("--experiment", help="Only experiment 1 or 2 (repeatable).")
+    ] = None,
+    jobs: Annotated[int, typer.Option("--jobs", help="Worker processes (0 = one per core).")] = 0,
+    as_json: JsonOpt = False,
+) -> None:
+    """Run the paper's experiments 1 and 2 (7 groups x fixed/smart) and print Tables V-VIII.
+
+    Example: signalsight reproduce --out results/
+    """
+    from signalsight.experiments.report import rich_tables
+    from signalsight.experiments.reproduce import reproduce as run_reproduction
+    from signalsight.experiments.reproduce import write_outputs
+    from signalsight.sim.runner import RunConfig
+
+    experiments = tuple(experiment or (1, 2))
+    for e in experiments:
+        if e not in (1, 2):
+            raise ValueError(f"--experiment must be 1 or 2, got {e}")
+    if jobs < 0:
+        raise ValueError(f"--jobs must be >= 0, got {jobs}")
+    qmax_veh_h, source = parse_qmax(qmax)
+    base = RunConfig(
+        duration_s=duration, seed=seed, qmax_veh_h=qmax_veh_h, qmax_source=source, formula=formula
+    )
+    with _progress() as progress:
+        task = progress.add_task("simulating", total=None)
+
+        def on_done(done: int, total: int, job: Any) -> None:
+            progress.update(
+                task,
+                completed=done,
+                total=total,
+                description=f"simulating {job.scenario.label} {job.config.controller}",
+            )
+
+        rep = run_reproduction(base=base, experiments=experiments, workers=jobs, progress=on_done)
+        progress.update(task, description="simulated")
+    if out is not None:
+        for path in write_outputs(rep, out):
+            err.print(f"wrote {path}")
+    if as_json:
+        sys.stdout.write(json.dumps(rep.to_dict(), indent=2) + "\n")
+        return
+    console = Console()
+    console.width = max(console.width, 118)  # Tables VII/VIII have ten columns
+    for table in rich_tables(rep.rows):
+        console.print(table)
+    console.print(
+        f"q_max {rep.qmax_veh_h:.0f} veh/h ({rep.qmax_source}); smart cycle formula "
+        f"'{rep.formula}'; {rep.duration_s:.0f} s per run; seed {rep.seed}. "
+        "'ours' = eq. 12 from our average speed; 'SUMO' = SUMO's timeLoss per junction pass."
+    )
+    console.print(f"wall time {rep.wall_s:.1f} s")
+
+
+@app.command()
+def simulate(
+    left: Annotated[int | None, typer.Option("--left", help="Vehicles on the left ring.")] = None,
+    right: Annotated[
+        int | None, typer.Option("--right", help="Vehicles on the right ring.")
+    ] = None,
+    group: Annotated[
+        str | None,
+        typer.Option(
+            "--group", help="One of the paper's groups instead: 0.100 ... 0.175, 50/50 ... 80/20."
+        ),
+    ] = None,
+    controller: Annotated[
+        str, typer.Option("--controller", help="'fixed' (fixed-time) or 'smart' (Webster).")
+    ] = "smart",
+    greens: Annotated[
+        str | None,
+        typer.Option(
+            "--greens",
+            help="Fixed / initial greens 'A,B' in s (default: the paper's "
+            "table for a paper group, else Webster from design flows).",
+        ),
+    ] = None,
+    qmax: QmaxOpt = "paper",
+    duration: DurationOpt = 900.0,
+    seed: SeedOpt = 0,
+    formula: FormulaOpt = "paper",
+    as_json: JsonOpt = False,
+) -> None:
+    """Simulate one scenario on the two-ring map under one controller.
+
+    Example: signalsight simulate --left 63 --right 14 --controller smart --json
+    """
+    from signalsight.experiments.paper import find_group
+    from signalsight.experiments.reproduce import row_for
+    from signalsight.sim.network import build_two_ring_network
+    from signalsight.sim.runner import RunConfig, run_ring
+    from signalsight.sim.scenario import RingScenario
+
+    paper_group = None
+    if group is not None:
+        paper_group = find_group(group)
+        if left is not None or right is not None:
+            raise ValueError("give either --group or --left/--right, not both")
+        left, right = paper_group.left, paper_group.right
+    if left is None or right is None:
+        raise ValueError("expected --left N and --right M (vehicle amounts), or --group NAME")
+    scenario = RingScenario(left, right, label=paper_group.group if paper_group else "")
+    fixed = _parse_greens(greens) or (paper_group.fixed_greens_s if paper_group else None)
+    qmax_veh_h, source = parse_qmax(qmax)
+    config = RunConfig(
+        controller=controller,
+        duration_s=duration,
+        seed=seed,
+        fixed_greens_s=fixed,
+        qmax_veh_h=qmax_veh_h,
+        qmax_source=source,
+        formula=formula,
+    )
+    with err.status(f"simulating {left}/{right} vehicles, {controller} control, {duration:.0f} s"):
+        result = run_ring(scenario, build_two_ring_network(), config)
+    row = row_for(paper_group, result)
+    if as_json:
+        sys.stdout.write(json.dumps(row, indent=2) + "\n")
+        return
+    from rich.table import Table
+
+    t = Table(title=f"{left} / {right} vehicles, {controller} control", title_justify="left")
+    t.add_column("measure")
+    t.add_column("value", justify="right")
+    for key in (
+        "avg_speed_kmh",
+        "time_lost_per_pass_s",
+        "sumo_time_loss_per_pass_s",
+        "stops_per_pass",
+        "waiting_time_per_pass_s",
+        "passes",
+        "mean_cycle_s",
+        "n_cycles",
+        "initial_greens_s",
+        "qmax_veh_h",
+        "wall_s",
+    ):
+        value = row[key]
+        t.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
+    if paper_group is not None:
+        t.add_row("paper_avg_speed_kmh", f"{row['paper_avg_speed_kmh']:.3f}")
+        t.add_row("paper_time_lost_per_pass_s", f"{row['paper_time_lost_per_pass_s']:.3f}")
+    Console().print(t)
+
+
+def _register_optional_commands() -> None:
+    from signalsight.experiments.calibrate import calibrate_command
+
+    app.command("calibrate")(calibrate_command)
+
+
+_register_optional_commands()
+
+
+@app.command()
+def version() -> None:
+    """Print the signalsight version."""
+    typer.echo(__version__)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the app, turn expected errors into one line and exit status 2."""
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        rc = app(args=argv, standalone_mode=False)
+    except typer.Abort:
+        err.print("aborted")
+        return 130
+    except TyperException as exc:  # usage errors: typer prints them with the usage line
+        show = getattr(exc, "show", None)
+        if show is not None:
+            show()
+        return int(getattr(exc, "exit_code", 2) or 2)
+    except (ValueError, RuntimeError, OSError) as exc:
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"signalsight: error: {message}", file=sys.stderr)
+        return 2
+    return int(rc) if isinstance(rc, int) else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
