@@ -355,20 +355,10 @@ class CalibrationRecord:
 
 
 def _versions() -> dict[str, str]:
-    import scipy
+    from signalsight.provenance import package_versions
 
-    versions = {
-        "signalsight": __version__,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-    }
-    try:
-        from importlib.metadata import version
-
-        versions["sumo"] = version("eclipse-sumo")
-    except Exception:  # the version is a record, not a requirement
-        versions["sumo"] = "unknown"
+    versions = {k: v or "unknown" for k, v in package_versions().items()}
+    versions["python"] = platform.python_version()
     return versions
 
 

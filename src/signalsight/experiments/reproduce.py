@@ -8,22 +8,20 @@ process). Results do not depend on the pool: a run is fully determined by its sc
 from __future__ import annotations
 
 import os
-import platform
-import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from signalsight.experiments.paper import PaperGroup, paper_groups
+from signalsight.provenance import provenance
 from signalsight.sim.network import TwoRingNetwork, build_two_ring_network
 from signalsight.sim.runner import RunConfig, RunResult, run_ring
 from signalsight.sim.scenario import RingScenario
 
-__all__ = ["Job", "Reproduction", "provenance", "reproduce", "row_for", "run_jobs"]
+__all__ = ["Job", "Reproduction", "reproduce", "row_for", "run_jobs", "write_outputs"]
 
 CONTROLLERS = ("fixed", "smart")
 
@@ -107,22 +105,6 @@ def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
         "wall_s": result.wall_s,
     }
     return row
-
-
-def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """What produced a result: the command, package versions, Python and platform."""
-    versions: dict[str, str | None] = {}
-    for pkg in ("signalsight", "eclipse-sumo", "libsumo", "sumolib", "numpy", "scipy"):
-        try:
-            versions[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            versions[pkg] = None
-    return {
-        "command": " ".join(["signalsight", *(argv if argv is not None else sys.argv[1:])]),
-        "versions": versions,
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-    }
 
 
 @dataclass
