@@ -247,13 +247,15 @@ def simulate(
     Console().print(t)
 
 
-def _register_optional_commands() -> None:
+def _register_commands() -> None:
     from signalsight.experiments.calibrate import calibrate_command
+    from signalsight.experiments.render import render_command
 
     app.command("calibrate")(calibrate_command)
+    app.command("render")(render_command)
 
 
-_register_optional_commands()
+_register_commands()
 
 
 @app.command()
