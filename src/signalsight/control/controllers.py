@@ -7,7 +7,7 @@ the :class:`~signalsight.control.signal.SignalSequencer`.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -18,7 +18,6 @@ from signalsight.traffic.measurements import Measurements
 from signalsight.traffic.webster import CYCLE_FORMULAS, WebsterPlan, flow_ratio, plan_greens
 
 __all__ = [
-    "CONTROLLERS",
     "Controller",
     "FixedTimeController",
     "PlanRecord",
@@ -188,10 +187,3 @@ class WebsterController:
             )
             self._next_greens_s = list(plan.greens_s)
         self.history.append(PlanRecord(t_s, road, window, tuple(self._flows_veh_h), plan))
-
-
-ControllerFactory = Callable[..., Controller]
-CONTROLLERS: dict[str, str] = {
-    "fixed": "fixed-time: the greens of the paper's Tables III/IV (or Webster from design flows)",
-    "smart": "the paper's smart control: Webster from measured flows over its window",
-}

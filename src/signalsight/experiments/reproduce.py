@@ -96,7 +96,7 @@ def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
         "passes": m.passes,
         "vehicles": m.vehicles,
         "initial_greens_s": list(result.greens_s),
-        "mean_cycle_s": result.to_dict()["mean_cycle_s"],
+        "mean_cycle_s": result.mean_cycle_s,
         "n_cycles": len(result.cycles),
         "duration_s": result.config.duration_s,
         "seed": result.config.seed,

@@ -102,6 +102,11 @@ class RunResult:
     transitions: list[tuple[float, int, str]]
     wall_s: float
 
+    @property
+    def mean_cycle_s(self) -> float | None:
+        cycles = [c["cycle_s"] for c in self.cycles]
+        return sum(cycles) / len(cycles) if cycles else None
+
     def to_dict(self) -> dict[str, Any]:
         cfg = asdict(self.config)
         return {
@@ -115,15 +120,11 @@ class RunResult:
             "qmax_veh_h": self.config.qmax_veh_h,
             "initial_greens_s": list(self.greens_s),
             **self.metrics.to_dict(),
-            "mean_cycle_s": _mean([c["cycle_s"] for c in self.cycles]),
+            "mean_cycle_s": self.mean_cycle_s,
             "n_cycles": len(self.cycles),
             "wall_s": self.wall_s,
             "config": cfg,
         }
-
-
-def _mean(xs: list[float]) -> float | None:
-    return sum(xs) / len(xs) if xs else None
 
 
 class SumoSignalHead:
@@ -274,8 +275,8 @@ def run_ring(
     try:
         head = SumoSignalHead(sumo, JUNCTION_ID, lane_road)
         sequencer = SignalSequencer(head, config.rules)
+        # the truth sensor's cumulative totals are also the evaluation's passes per lane
         sensor = GroundTruthSensor(sumo, lanes)
-        truth = GroundTruthSensor(sumo, lanes)  # evaluation only: passes per lane
         metrics = MetricsCollector(sumo, config.step_s)
         n_steps = round(config.duration_s / config.step_s)
         state = sequencer.start(0.0)
@@ -285,13 +286,12 @@ def run_ring(
                 state = sequencer.step(t, controller.decide(t, sensor.read(t), state))
             sumo.simulationStep()
             sensor.observe()
-            truth.observe()
             metrics.sample()
             if on_step is not None:
                 on_step(t + config.step_s, sumo)
         result_metrics = metrics.finish(
-            passes=sum(truth.totals.values()),
-            passes_per_lane=truth.totals,
+            passes=sum(sensor.totals.values()),
+            passes_per_lane=sensor.totals,
             duration_s=n_steps * config.step_s,
         )
     finally:

@@ -7,7 +7,7 @@ road's windows are back to back: each closes at a green end and the next opens t
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 __all__ = ["LaneWindow", "WindowFlow", "window_flow_veh_s"]
@@ -73,14 +73,11 @@ class LaneWindow:
         self._start_s = t_s
         self._counts = dict.fromkeys(self._lanes, 0)
 
-    def add(self, counts: dict[str, int] | object) -> None:
+    def add(self, counts: Mapping[str, int]) -> None:
         if self._start_s is None:
             return
-        get = getattr(counts, "get", None)
-        if get is None:
-            raise ValueError(f"expected a mapping of lane id to count, got {type(counts).__name__}")
         for lane in self._lanes:
-            self._counts[lane] += int(get(lane, 0))
+            self._counts[lane] += counts.get(lane, 0)
 
     def close(self, t_s: float) -> WindowFlow | None:
         """Close the open window at ``t_s`` (None if none was open) and open the next one."""
