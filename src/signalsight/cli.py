@@ -247,12 +247,31 @@ def simulate(
     Console().print(t)
 
 
+evaluate_app = typer.Typer(
+    help="Measure a pipeline stage against rendered ground truth (seeds not used in training).",
+    no_args_is_help=True,
+)
+bench_app = typer.Typer(
+    help="Speed benchmarks: medians and frames/s on one core.", no_args_is_help=True
+)
+log_app = typer.Typer(
+    help="Read a run's event log (plans, counts, faults, guard refusals).", no_args_is_help=True
+)
+app.add_typer(evaluate_app, name="evaluate")
+app.add_typer(bench_app, name="bench")
+app.add_typer(log_app, name="log")
+
+
 def _register_commands() -> None:
+    from signalsight.experiments import counting, detection, safety
     from signalsight.experiments.calibrate import calibrate_command
     from signalsight.experiments.render import render_command
 
     app.command("calibrate")(calibrate_command)
     app.command("render")(render_command)
+    detection.register(evaluate_app=evaluate_app, bench_app=bench_app)
+    counting.register(app=app, evaluate_app=evaluate_app)
+    safety.register(log_app=log_app)
 
 
 _register_commands()

@@ -1,0 +1,105 @@
+"""The detector contract shared by every backend.
+
+``Detector.detect(frame) -> supervision.Detections``: ``frame`` is one BGR ``uint8`` image
+(``H x W x 3``, OpenCV's order, what the renderer and ``cv2.VideoCapture`` give). The result holds
+boxes in that frame's pixel coordinates (``xyxy`` float32, ``x2, y2`` exclusive like the renderer's
+ground truth), ``confidence`` (float32 in [0, 1]), ``class_id`` (int, the backend's class index) and
+``data["class_name"]`` (the class names). Every backend has a frozen config dataclass with the
+settings that change its output (input size, thresholds, classes), recorded in every result file.
+
+``detect_batch(frames)`` runs several frames (the four cameras of a junction) in one call; backends
+that can batch a forward pass do, the others loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import supervision as sv
+
+__all__ = [
+    "DETECTORS",
+    "Detector",
+    "check_frame",
+    "create_detector",
+    "empty_detections",
+    "register_detector",
+]
+
+
+@runtime_checkable
+class Detector(Protocol):
+    """One frame in, vehicle boxes out. Stateless across frames except ``bgsub`` (``reset()``)."""
+
+    name: str
+
+    @property
+    def config(self) -> Any:
+        """The frozen settings (a dataclass) that determine this detector's output."""
+        ...
+
+    def detect(self, frame: np.ndarray) -> sv.Detections: ...
+
+    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]: ...
+
+    def reset(self) -> None: ...
+
+
+def check_frame(frame: object, *, name: str = "frame") -> np.ndarray:
+    """Return ``frame`` if it is a non-empty ``H x W x 3`` ``uint8`` array; else ``ValueError``."""
+    if not isinstance(frame, np.ndarray):
+        raise ValueError(
+            f"{name}: expected a numpy array (H x W x 3 uint8), got {type(frame).__name__}"
+        )
+    if frame.dtype != np.uint8:
+        raise ValueError(f"{name}: expected dtype uint8, got {frame.dtype}")
+    if frame.ndim != 3 or frame.shape[2] != 3:
+        raise ValueError(f"{name}: expected shape H x W x 3 (BGR), got {tuple(frame.shape)}")
+    if frame.shape[0] == 0 or frame.shape[1] == 0:
+        raise ValueError(f"{name}: empty frame of shape {tuple(frame.shape)}")
+    return frame
+
+
+def empty_detections() -> sv.Detections:
+    """No boxes, with the same fields every backend fills."""
+    d = sv.Detections.empty()
+    d.data["class_name"] = np.array([], dtype=str)
+    return d
+
+
+DETECTORS: dict[str, Callable[..., Detector]] = {}
+
+
+def register_detector(name: str) -> Callable[[Callable[..., Detector]], Callable[..., Detector]]:
+    """Class decorator: make a backend selectable by ``name`` in :func:`create_detector`."""
+
+    def wrap(factory: Callable[..., Detector]) -> Callable[..., Detector]:
+        DETECTORS[name] = factory
+        return factory
+
+    return wrap
+
+
+_BACKEND_MODULES = {
+    "darknet": "signalsight.vision.detect.darknet",
+    "onnx": "signalsight.vision.detect.onnx_yolo",
+    "bundled": "signalsight.vision.detect.bundled",
+    "bgsub": "signalsight.vision.detect.bgsub",
+}
+
+
+def create_detector(name: str, **options: Any) -> Detector:
+    """Build the backend called ``name`` (``bundled``, ``bgsub``, ``darknet``, ``onnx``).
+
+    ``options`` go to the backend's constructor (``cfg``/``weights`` for darknet, ``model`` for
+    onnx, thresholds, ...). Raises ``ValueError`` naming the known backends for an unknown name.
+    """
+    import importlib
+
+    if name not in _BACKEND_MODULES:
+        known = ", ".join(sorted(_BACKEND_MODULES))
+        raise ValueError(f"unknown detector backend {name!r}: expected one of {known}")
+    importlib.import_module(_BACKEND_MODULES[name])
+    return DETECTORS[name](**options)
