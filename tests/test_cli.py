@@ -87,7 +87,8 @@ def test_simulate_json_row_has_the_stable_names(capsys):
 
 @pytest.mark.sumo
 def test_reproduce_json_covers_every_table_row_and_is_deterministic(capsys, tmp_path):
-    argv = ["reproduce", "--duration", "180", "--jobs", "2", "--json", "--out", str(tmp_path)]
+    argv = ["reproduce", "--duration", "180", "--jobs", "2", "--sensor", "truth", "--json"]
+    argv += ["--out", str(tmp_path)]
     assert main(argv) == 0
     first = json.loads(capsys.readouterr().out)
     assert {"seed", "duration_s", "qmax_veh_h", "rows"} <= set(first)
@@ -110,7 +111,9 @@ def test_reproduce_json_covers_every_table_row_and_is_deterministic(capsys, tmp_
         "performance_experiment2.png",
     ):
         assert (tmp_path / name).stat().st_size > 0
-    assert main(["reproduce", "--duration", "180", "--jobs", "1", "--json"]) == 0
+    assert (
+        main(["reproduce", "--duration", "180", "--jobs", "1", "--sensor", "truth", "--json"]) == 0
+    )
     second = json.loads(capsys.readouterr().out)
     strip = lambda rs: [{k: v for k, v in r.items() if k != "wall_s"} for r in rs]  # noqa: E731
     assert strip(second["rows"]) == strip(rows)  # serial == parallel, run twice

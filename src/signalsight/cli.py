@@ -89,6 +89,54 @@ FormulaOpt = Annotated[
     ),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON only.")]
+BackendOpt = Annotated[
+    str,
+    typer.Option(
+        "--backend",
+        help="Vision sensor's detector: 'bundled' (our small CNN, offline), 'bgsub' (background "
+        "subtraction, no weights), 'darknet' or 'onnx' (your weights: give --detector-option).",
+    ),
+]
+DetectorOptionOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--detector-option",
+        help="KEY=VALUE passed to the detector backend, e.g. cfg=yolov4-tiny.cfg "
+        "weights=yolov4-tiny.weights (darknet) or model=yolov8n.onnx (onnx). Repeatable.",
+    ),
+]
+ConditionOpt = Annotated[
+    str, typer.Option("--condition", help="Camera light/weather: day, dusk, night, rain, fog.")
+]
+VideoOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--video",
+        help="Write the annotated camera videos of the vision runs and a signal timeline figure "
+        "per smart run into this folder.",
+    ),
+]
+
+
+def _vision_config(
+    backend: str, options: list[str] | None, condition: str, tracker: str = "bytetrack"
+) -> Any:
+    from signalsight.vision.render import CONDITION_NAMES
+    from signalsight.vision.sensor import VisionConfig
+
+    if condition not in CONDITION_NAMES:
+        raise ValueError(
+            f"--condition must be one of {', '.join(CONDITION_NAMES)}, got {condition!r}"
+        )
+    pairs = []
+    for item in options or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--detector-option expects KEY=VALUE, got {item!r}")
+        pairs.append((key.strip(), value.strip()))
+    return VisionConfig(
+        backend=backend, backend_options=tuple(pairs), condition=condition, tracker=tracker
+    )
 
 
 @app.command()
@@ -104,9 +152,27 @@ def reproduce(
         list[int] | None, typer.Option("--experiment", help="Only experiment 1 or 2 (repeatable).")
     ] = None,
     jobs: Annotated[int, typer.Option("--jobs", help="Worker processes (0 = one per core).")] = 0,
+    sensor: Annotated[
+        str,
+        typer.Option(
+            "--sensor",
+            help="What the smart controller reads: 'both' (a truth-sensor run and a vision run "
+            "per group), 'vision' (cameras only) or 'truth' (SUMO counts only: seconds, not "
+            "minutes).",
+        ),
+    ] = "both",
+    backend: BackendOpt = "bundled",
+    detector_option: DetectorOptionOpt = None,
+    condition: ConditionOpt = "day",
+    video: VideoOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Run the paper's experiments 1 and 2 (7 groups x fixed/smart) and print Tables V-VIII.
+    """Run the paper's experiments 1 and 2 (7 groups x fixed / smart) and print Tables V-VIII.
+
+    By default the smart controller runs twice per group: with the SUMO truth sensor and with
+    the paper's vision sensor (four rendered cameras -> detector -> tracker -> two-sector
+    counter), so the tables show paper | fixed | smart (truth) | smart (vision) and the vision
+    runs' counting accuracy. The vision runs take a few minutes; --sensor truth takes seconds.
 
     Example: signalsight reproduce --out results/
     """
@@ -121,10 +187,19 @@ def reproduce(
             raise ValueError(f"--experiment must be 1 or 2, got {e}")
     if jobs < 0:
         raise ValueError(f"--jobs must be >= 0, got {jobs}")
+    if sensor not in ("both", "truth", "vision"):
+        raise ValueError(f"--sensor must be 'both', 'truth' or 'vision', got {sensor!r}")
     qmax_veh_h, source = parse_qmax(qmax)
     base = RunConfig(
-        duration_s=duration, seed=seed, qmax_veh_h=qmax_veh_h, qmax_source=source, formula=formula
+        duration_s=duration,
+        seed=seed,
+        qmax_veh_h=qmax_veh_h,
+        qmax_source=source,
+        formula=formula,
+        vision=_vision_config(backend, detector_option, condition),
+        video_dir=None if video is None else str(video),
     )
+    sensors = ("truth", "vision") if sensor == "both" else (sensor,)
     with _progress() as progress:
         task = progress.add_task("simulating", total=None)
 
@@ -133,13 +208,20 @@ def reproduce(
                 task,
                 completed=done,
                 total=total,
-                description=f"simulating {job.scenario.label} {job.config.controller}",
+                description=f"simulated {job.scenario.label} {_run_label(job.config)}",
             )
 
-        rep = run_reproduction(base=base, experiments=experiments, workers=jobs, progress=on_done)
+        rep = run_reproduction(
+            base=base, experiments=experiments, workers=jobs, progress=on_done, sensors=sensors
+        )
         progress.update(task, description="simulated")
     if out is not None:
         for path in write_outputs(rep, out):
+            err.print(f"wrote {path}")
+    if video is not None:
+        from signalsight.experiments.reproduce import write_timelines
+
+        for path in write_timelines(rep, video):
             err.print(f"wrote {path}")
     if as_json:
         sys.stdout.write(json.dumps(rep.to_dict(), indent=2) + "\n")
@@ -154,6 +236,31 @@ def reproduce(
         "'ours' = eq. 12 from our average speed; 'SUMO' = SUMO's timeLoss per junction pass."
     )
     console.print(f"wall time {rep.wall_s:.1f} s")
+    _print_vision_costs(console, rep.rows)
+
+
+def _run_label(config: Any) -> str:
+    return "fixed" if config.controller == "fixed" else f"smart ({config.sensor})"
+
+
+def _print_vision_costs(console: Console, rows: list[dict[str, Any]]) -> None:
+    """Where the vision runs' time went, summed over runs (each run is one process)."""
+    runs = {id(r["vision"]): r["vision"] for r in rows if r.get("vision")}
+    if not runs:
+        return
+    total: dict[str, float] = {}
+    for v in runs.values():
+        for key, value in v["timings_s"].items():
+            total[key] = total.get(key, 0.0) + float(value)
+    busy = sum(v for k, v in total.items() if k.endswith("_s"))
+    parts = ", ".join(
+        f"{k.removesuffix('_s').replace('_', '+')} {v:.0f} s ({100 * v / busy:.0f}%)"
+        for k, v in total.items()
+        if k.endswith("_s") and busy > 0
+    )
+    console.print(
+        f"vision runs: {int(total.get('frames', 0))} camera frames; CPU time {busy:.0f} s: {parts}"
+    )
 
 
 @app.command()
@@ -183,6 +290,26 @@ def simulate(
     duration: DurationOpt = 900.0,
     seed: SeedOpt = 0,
     formula: FormulaOpt = "paper",
+    event_log: Annotated[
+        Path | None,
+        typer.Option(
+            "--log",
+            help="Append the run's events (plans, counts, faults, guard refusals) to this "
+            "JSON-lines file; read it with 'signalsight log show FILE'.",
+        ),
+    ] = None,
+    sensor: Annotated[
+        str,
+        typer.Option(
+            "--sensor",
+            help="What the smart controller reads: 'vision' (the paper's cameras) or 'truth' "
+            "(SUMO stop-line counts).",
+        ),
+    ] = "vision",
+    backend: BackendOpt = "bundled",
+    detector_option: DetectorOptionOpt = None,
+    condition: ConditionOpt = "day",
+    video: VideoOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate one scenario on the two-ring map under one controller.
@@ -214,10 +341,29 @@ def simulate(
         qmax_veh_h=qmax_veh_h,
         qmax_source=source,
         formula=formula,
+        event_log=None if event_log is None else str(event_log),
+        sensor=sensor,
+        vision=_vision_config(backend, detector_option, condition),
+        video_dir=None if video is None else str(video),
     )
-    with err.status(f"simulating {left}/{right} vehicles, {controller} control, {duration:.0f} s"):
+    what = f"{controller} control" + (f", {sensor} sensor" if controller == "smart" else "")
+    with err.status(f"simulating {left}/{right} vehicles, {what}, {duration:.0f} s"):
         result = run_ring(scenario, build_two_ring_network(), config)
     row = row_for(paper_group, result)
+    if video is not None and controller == "smart":
+        from signalsight.experiments.timeline import timeline_figure
+
+        path = timeline_figure(
+            {
+                **result.to_dict(),
+                "transitions": result.transitions,
+                "plans": result.plans,
+                "cycles": result.cycles,
+            },
+            video / f"timeline_{left}-{right}_{sensor}.png",
+            title=f"{left} / {right} vehicles, smart control ({sensor} sensor)",
+        )
+        err.print(f"wrote {path}")
     if as_json:
         sys.stdout.write(json.dumps(row, indent=2) + "\n")
         return
@@ -235,6 +381,8 @@ def simulate(
         "passes",
         "mean_cycle_s",
         "n_cycles",
+        "guard_violations",
+        "counting_accuracy",
         "initial_greens_s",
         "qmax_veh_h",
         "wall_s",

@@ -102,3 +102,11 @@ def test_plan_greens_rejects_bad_input(ratios, formula, match):
 def test_flow_ratio_rejects_bad_input(flow, qmax, match):
     with pytest.raises(ValueError, match=match):
         flow_ratio(flow, qmax)
+
+
+def test_ratios_whose_sum_overflows_still_give_a_bounded_plan():
+    """Found by the fault suite's hypothesis search: two ratios near 9e307 sum to inf."""
+    plan = plan_greens([8.988465674311579e307, 8.98846567431158e307], 12.0)
+    assert plan.oversaturated
+    assert plan.cycle_s == pytest.approx(120.0)
+    assert all(5.0 <= g <= 60.0 for g in plan.greens_s)

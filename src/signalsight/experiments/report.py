@@ -15,6 +15,8 @@ TABLE_TITLES = {
     (2, "speed"): "Table VI — average speed, experiment 2 (km/h)",
     (1, "lost"): "Table VII — average time lost per pass, experiment 1 (s)",
     (2, "lost"): "Table VIII — average time lost per pass, experiment 2 (s)",
+    (1, "sumo"): "SUMO time loss per junction pass, experiment 1 (s), and vision counting accuracy",
+    (2, "sumo"): "SUMO time loss per junction pass, experiment 2 (s), and vision counting accuracy",
 }
 
 
@@ -29,16 +31,28 @@ def change_pct(fixed: float | None, smart: float | None) -> float | None:
     return (smart - fixed) / fixed * 100.0
 
 
-def _pairs(rows: Sequence[dict[str, Any]], experiment: int) -> list[tuple[dict, dict]]:
+RUN_KINDS = ("fixed", "truth", "vision")  # fixed-time; smart with the truth / vision sensor
+
+
+def _kind(row: dict[str, Any]) -> str:
+    if row["controller"] == "fixed":
+        return "fixed"
+    return "vision" if row.get("sensor") == "vision" else "truth"
+
+
+def _groups(rows: Sequence[dict[str, Any]], experiment: int) -> list[dict[str, dict[str, Any]]]:
+    """Per group of ``experiment`` (paper order): its rows by run kind (fixed, truth, vision)."""
     by_group: dict[str, dict[str, dict[str, Any]]] = {}
-    order: list[str] = []
     for r in rows:
-        if r["experiment"] != experiment or r.get("sensor", "truth") != "truth":
+        if r["experiment"] != experiment:
             continue
-        if r["group"] not in by_group:
-            order.append(r["group"])
-        by_group.setdefault(r["group"], {})[r["controller"]] = r
-    return [(by_group[g]["fixed"], by_group[g]["smart"]) for g in order if len(by_group[g]) == 2]
+        by_group.setdefault(r["group"], {})[_kind(r)] = r
+    return [g for g in by_group.values() if "fixed" in g and len(g) > 1]
+
+
+def _pairs(rows: Sequence[dict[str, Any]], experiment: int) -> list[tuple[dict, dict]]:
+    """(fixed, smart) per group; smart is the truth-sensor run where there is one."""
+    return [(g["fixed"], g.get("truth") or g["vision"]) for g in _groups(rows, experiment)]
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:
@@ -49,61 +63,46 @@ def _pct(x: float | None) -> str:
     return "—" if x is None else f"{x:+.1f}%"
 
 
+def _acc(x: float | None) -> str:
+    return "—" if x is None else f"{100 * x:.1f}%"
+
+
+_SMART_LABEL = {"truth": "smart (truth)", "vision": "smart (vision)"}
+
+
 def _table_rows(
     rows: Sequence[dict[str, Any]], experiment: int, kind: str
 ) -> tuple[list[str], list[list[str]]]:
-    pairs = _pairs(rows, experiment)
+    groups = _groups(rows, experiment)
     label = "flow (veh/s)" if experiment == 1 else "flow ratio"
+    smart_kinds = [k for k in ("truth", "vision") if any(k in g for g in groups)]
     if kind == "speed":
-        header = [
-            label,
-            "paper fixed",
-            "ours fixed",
-            "paper smart",
-            "ours smart",
-            "paper change",
-            "ours change",
-        ]
-        body = [
-            [
-                f["group"],
-                _fmt(f["paper_avg_speed_kmh"]),
-                _fmt(f["avg_speed_kmh"]),
-                _fmt(s["paper_avg_speed_kmh"]),
-                _fmt(s["avg_speed_kmh"]),
-                _pct(change_pct(f["paper_avg_speed_kmh"], s["paper_avg_speed_kmh"])),
-                _pct(change_pct(f["avg_speed_kmh"], s["avg_speed_kmh"])),
-            ]
-            for f, s in pairs
-        ]
-    else:
-        header = [
-            label,
-            "paper fixed",
-            "ours fixed",
-            "SUMO fixed",
-            "paper smart",
-            "ours smart",
-            "SUMO smart",
-            "paper change",
-            "ours change",
-            "SUMO change",
-        ]
-        body = [
-            [
-                f["group"],
-                _fmt(f["paper_time_lost_per_pass_s"]),
-                _fmt(f["time_lost_per_pass_s"]),
-                _fmt(f["sumo_time_loss_per_pass_s"]),
-                _fmt(s["paper_time_lost_per_pass_s"]),
-                _fmt(s["time_lost_per_pass_s"]),
-                _fmt(s["sumo_time_loss_per_pass_s"]),
-                _pct(change_pct(f["paper_time_lost_per_pass_s"], s["paper_time_lost_per_pass_s"])),
-                _pct(change_pct(f["time_lost_per_pass_s"], s["time_lost_per_pass_s"])),
-                _pct(change_pct(f["sumo_time_loss_per_pass_s"], s["sumo_time_loss_per_pass_s"])),
-            ]
-            for f, s in pairs
-        ]
+        field, paper_field = "avg_speed_kmh", "paper_avg_speed_kmh"
+    elif kind == "lost":
+        field, paper_field = "time_lost_per_pass_s", "paper_time_lost_per_pass_s"
+    else:  # SUMO's own time loss per pass, and the vision sensor's counting accuracy
+        field, paper_field = "sumo_time_loss_per_pass_s", ""
+    header = [label]
+    if paper_field:
+        header += ["paper fixed", "paper smart", "paper change"]
+    header += ["ours fixed"] + [f"ours {_SMART_LABEL[k]}" for k in smart_kinds]
+    header += [f"change {k}" for k in smart_kinds]
+    if kind == "sumo" and "vision" in smart_kinds:
+        header += ["counting accuracy"]
+    body = []
+    for g in groups:
+        f = g["fixed"]
+        line = [f["group"]]
+        if paper_field:
+            smart_any = g.get("truth") or g.get("vision") or {}
+            pf, ps = f[paper_field], smart_any.get(paper_field)
+            line += [_fmt(pf), _fmt(ps), _pct(change_pct(pf, ps))]
+        line.append(_fmt(f[field]))
+        line += [_fmt(g[k][field]) if k in g else "—" for k in smart_kinds]
+        line += [_pct(change_pct(f[field], g[k][field])) if k in g else "—" for k in smart_kinds]
+        if kind == "sumo" and "vision" in smart_kinds:
+            line.append(_acc(g["vision"].get("counting_accuracy")) if "vision" in g else "—")
+        body.append(line)
     return header, body
 
 
@@ -148,29 +147,41 @@ def performance_figures(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]
 
     written = []
     for experiment in (1, 2):
-        pairs = _pairs(rows, experiment)
-        if not pairs:
+        groups = _groups(rows, experiment)
+        if not groups:
             continue
-        labels = [f["group"] for f, _ in pairs]
+        labels = [g["fixed"]["group"] for g in groups]
         x = np.arange(len(labels))
+
+        def col(kind: str, field: str, groups=groups) -> list[float]:
+            return [g[kind][field] if kind in g else np.nan for g in groups]
+
+        def paper_smart(groups=groups) -> list[float]:
+            return [(g.get("truth") or g["vision"])["paper_time_lost_per_pass_s"] for g in groups]
+
         series = [
-            ("paper fixed", [f["paper_time_lost_per_pass_s"] for f, _ in pairs], "#9e9e9e", ""),
-            ("paper smart", [s["paper_time_lost_per_pass_s"] for _, s in pairs], "#616161", ""),
-            ("ours fixed (eq. 12)", [f["time_lost_per_pass_s"] for f, _ in pairs], "#ef8a62", "//"),
-            ("ours smart (eq. 12)", [s["time_lost_per_pass_s"] for _, s in pairs], "#67a9cf", "//"),
-            (
-                "ours fixed (SUMO)",
-                [f["sumo_time_loss_per_pass_s"] for f, _ in pairs],
-                "#b2182b",
-                "",
-            ),
-            (
-                "ours smart (SUMO)",
-                [s["sumo_time_loss_per_pass_s"] for _, s in pairs],
-                "#2166ac",
-                "",
-            ),
+            ("paper fixed", col("fixed", "paper_time_lost_per_pass_s"), "#9e9e9e", ""),
+            ("paper smart", paper_smart(), "#616161", ""),
+            ("ours fixed (SUMO)", col("fixed", "sumo_time_loss_per_pass_s"), "#b2182b", ""),
         ]
+        if any("truth" in g for g in groups):
+            series.append(
+                (
+                    "ours smart, truth sensor (SUMO)",
+                    col("truth", "sumo_time_loss_per_pass_s"),
+                    "#67a9cf",
+                    "//",
+                )
+            )
+        if any("vision" in g for g in groups):
+            series.append(
+                (
+                    "ours smart, vision sensor (SUMO)",
+                    col("vision", "sumo_time_loss_per_pass_s"),
+                    "#2166ac",
+                    "",
+                )
+            )
         width = 0.8 / len(series)
         fig, ax = plt.subplots(figsize=(9, 4.5), dpi=120)
         for i, (name, values, color, hatch) in enumerate(series):

@@ -21,9 +21,15 @@ from signalsight.sim.network import TwoRingNetwork, build_two_ring_network
 from signalsight.sim.runner import RunConfig, RunResult, run_ring
 from signalsight.sim.scenario import RingScenario
 
-__all__ = ["Job", "Reproduction", "reproduce", "row_for", "run_jobs", "write_outputs"]
-
-CONTROLLERS = ("fixed", "smart")
+__all__ = [
+    "Job",
+    "Reproduction",
+    "reproduce",
+    "row_for",
+    "run_jobs",
+    "write_outputs",
+    "write_timelines",
+]
 
 
 @dataclass(frozen=True)
@@ -83,7 +89,7 @@ def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
         "left": result.left,
         "right": result.right,
         "controller": controller,
-        "sensor": result.config.sensor,
+        "sensor": result.config.sensor if controller == "smart" else None,
         "avg_speed_kmh": m.avg_speed_kmh,
         "time_lost_per_pass_s": m.time_lost_per_pass_s,
         "sumo_time_loss_per_pass_s": m.sumo_time_loss_per_pass_s,
@@ -98,10 +104,13 @@ def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
         "initial_greens_s": list(result.greens_s),
         "mean_cycle_s": result.mean_cycle_s,
         "n_cycles": len(result.cycles),
+        "guard_violations": result.guard_violations,
         "duration_s": result.config.duration_s,
         "seed": result.config.seed,
         "qmax_veh_h": result.config.qmax_veh_h,
         "formula": result.config.formula if controller == "smart" else None,
+        "counting_accuracy": result.counting_accuracy,
+        "vision": result.vision,
         "wall_s": result.wall_s,
     }
     return row
@@ -138,18 +147,25 @@ def reproduce(
     workers: int = 0,
     network: TwoRingNetwork | None = None,
     progress: Callable[[int, int, Job], None] | None = None,
+    sensors: Sequence[str] = ("truth",),
 ) -> Reproduction:
-    """Run the paper's groups under both controllers; rows in the paper's table order."""
+    """Run the paper's groups under fixed-time control and under smart control with each of
+    ``sensors`` (``truth``, ``vision``); rows in the paper's table order (fixed, then smart by
+    sensor)."""
     started = time.perf_counter()
     net = network or build_two_ring_network()
     groups = [g for g in paper_groups() if g.experiment in experiments]
     plan: list[tuple[PaperGroup, Job]] = []
     for g in groups:
         scenario = RingScenario(g.left, g.right, label=g.group)
-        for controller in CONTROLLERS:
-            cfg = replace(base, controller=controller, fixed_greens_s=g.fixed_greens_s)
-            plan.append((g, Job(scenario, cfg)))
-    results = run_jobs([job for _, job in plan], net, workers=workers, progress=progress)
+        fixed = replace(base, controller="fixed", sensor="truth", fixed_greens_s=g.fixed_greens_s)
+        plan.append((g, Job(scenario, fixed)))
+        for sensor in sensors:
+            smart = replace(fixed, controller="smart", sensor=sensor)
+            plan.append((g, Job(scenario, smart)))
+    # the long runs first, so that the pool's last minutes are not one vision run alone
+    ordered = sorted((job for _, job in plan), key=lambda j: j.config.sensor != "vision")
+    results = run_jobs(ordered, net, workers=workers, progress=progress)
     rows = [row_for(g, results[job.key]) for g, job in plan]
     return Reproduction(
         rows=rows,
@@ -161,6 +177,29 @@ def reproduce(
         formula=base.formula,
         wall_s=time.perf_counter() - started,
     )
+
+
+def write_timelines(rep: Reproduction, out: Path) -> list[Path]:
+    """One signal timeline figure per smart run (phases, greens per cycle, measured flows)."""
+    from signalsight.experiments.timeline import timeline_figure
+
+    written = []
+    for result in rep.results.values():
+        if result.config.controller != "smart":
+            continue
+        run = {
+            "duration_s": result.config.duration_s,
+            "transitions": result.transitions,
+            "cycles": result.cycles,
+            "plans": result.plans,
+        }
+        name = f"timeline_{result.left}-{result.right}_{result.config.sensor}.png"
+        title = (
+            f"group {result.label}: {result.left} / {result.right} vehicles, smart control, "
+            f"{result.config.sensor} sensor"
+        )
+        written.append(timeline_figure(run, Path(out) / name, title=title))
+    return written
 
 
 def write_outputs(rep: Reproduction, out: Path, argv: Sequence[str] | None = None) -> list[Path]:
@@ -177,7 +216,7 @@ def write_outputs(rep: Reproduction, out: Path, argv: Sequence[str] | None = Non
     path.write_text(json.dumps(rep.to_dict(argv), indent=2) + "\n", encoding="utf-8")
     written.append(path)
     path = out / "results.csv"
-    pd.DataFrame(rep.rows).drop(columns=["initial_greens_s"]).to_csv(path, index=False)
+    pd.DataFrame(rep.rows).drop(columns=["initial_greens_s", "vision"]).to_csv(path, index=False)
     written.append(path)
     written.extend(performance_figures(rep.rows, out))
     return written

@@ -2,9 +2,11 @@
 
 One tick per simulation step (0.2 s by default — the paper's camera rate of 5 frames/s):
 
-1. ``sensor.read(t)`` — counts since the previous tick;
-2. ``controller.decide(t, measurements, state)`` — keep or end the current green;
-3. ``sequencer.step(t, decision)`` — the only place the signal head changes;
+1. ``sensor.read(t)`` — counts since the previous tick, through the lane health monitor;
+2. ``controller.decide(t, measurements, state)`` — keep or end the current green (a controller
+   that raises or answers nonsense hands the signal to the guard's fallback plan);
+3. ``sequencer.step(t, decision)`` — through the guard (conflict monitor, built from SUMO's
+   junction foes), the only place the signal head changes;
 4. ``simulationStep()`` and metric sampling.
 """
 
@@ -18,7 +20,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from signalsight.control.controllers import (
     Controller,
@@ -26,6 +28,9 @@ from signalsight.control.controllers import (
     WebsterConfig,
     WebsterController,
 )
+from signalsight.control.eventlog import NULL_LOG, EventLog, JsonlEventLog
+from signalsight.control.guard import ConflictMatrix, GuardConfig, WatchedController
+from signalsight.control.health import HealthConfig, HealthMonitor
 from signalsight.control.signal import Interval, SignalSequencer, SignalState
 from signalsight.control.timing import TimingRules
 from signalsight.sim.metrics import MetricsCollector, RunMetrics
@@ -39,11 +44,16 @@ from signalsight.sim.scenario import (
 )
 from signalsight.sim.sensors import GroundTruthSensor
 from signalsight.sim.sumo import import_libsumo
+from signalsight.traffic.measurements import Sensor
 from signalsight.traffic.webster import flow_ratio, plan_greens
+from signalsight.vision.sensor import VisionConfig
+
+if TYPE_CHECKING:
+    from signalsight.sim.vision_loop import VisionLoop
 
 __all__ = ["RunConfig", "RunResult", "SumoSignalHead", "design_greens_s", "run_ring"]
 
-SENSORS = ("truth",)
+SENSORS = ("truth", "vision")
 
 
 @dataclass(frozen=True)
@@ -60,8 +70,14 @@ class RunConfig:
         qmax_veh_h: maximum flow used in every flow ratio.
         qmax_source: where ``qmax_veh_h`` came from (``paper``, ``calibrated``, ``user``).
         formula: the smart controller's cycle formula (``paper`` or ``webster``).
-        sensor: ``"truth"`` (SUMO stop-line counts).
+        sensor: what the smart controller reads: ``"truth"`` (SUMO stop-line counts) or
+            ``"vision"`` (rendered cameras → detector → tracker → two-sector counter). Fixed-time
+            control reads nothing.
+        vision: the cameras and pipeline of the vision sensor.
+        video_dir: with the vision sensor, write one annotated video per camera here.
         rules: amber, all-red and green bounds.
+        event_log: a JSON-lines file to append the run's events to (plans, counts, faults,
+            guard refusals); ``None`` for none.
     """
 
     controller: str = "fixed"
@@ -73,7 +89,10 @@ class RunConfig:
     qmax_source: str = "paper"
     formula: str = "paper"
     sensor: str = "truth"
+    vision: VisionConfig = field(default_factory=VisionConfig)
     rules: TimingRules = field(default_factory=TimingRules)
+    event_log: str | None = None
+    video_dir: str | None = None
 
     def __post_init__(self) -> None:
         if self.controller not in ("fixed", "smart"):
@@ -101,6 +120,14 @@ class RunResult:
     plans: list[dict[str, Any]]
     transitions: list[tuple[float, int, str]]
     wall_s: float
+    guard_violations: int = 0
+    guard_refusals: list[dict[str, Any]] = field(default_factory=list)
+    vision: dict[str, Any] | None = None
+
+    @property
+    def counting_accuracy(self) -> float | None:
+        """The vision sensor's counting accuracy over all lanes (``None`` without vision)."""
+        return None if self.vision is None else self.vision["counting_accuracy"]
 
     @property
     def mean_cycle_s(self) -> float | None:
@@ -122,6 +149,9 @@ class RunResult:
             **self.metrics.to_dict(),
             "mean_cycle_s": self.mean_cycle_s,
             "n_cycles": len(self.cycles),
+            "guard_violations": self.guard_violations,
+            "counting_accuracy": self.counting_accuracy,
+            "vision": self.vision,
             "wall_s": self.wall_s,
             "config": cfg,
         }
@@ -149,6 +179,11 @@ class SumoSignalHead:
                 )
             self._link_roads.append(lane_road[incoming])
         self.last_state = ""
+
+    @property
+    def link_stages(self) -> tuple[int, ...]:
+        """Stage (road) of each controlled link, in SUMO's link index order."""
+        return tuple(self._link_roads)
 
     def state_string(self, state: SignalState) -> str:
         chars = []
@@ -207,6 +242,26 @@ def _cycles(transitions: list[tuple[float, int, str]], end_s: float) -> list[dic
     return cycles
 
 
+def _vision_summary(vision: VisionLoop, metrics: RunMetrics, wall_s: float) -> dict[str, Any]:
+    """Counts, counting accuracy (against the truth the controller did not use) and timings."""
+    from signalsight.sim.vision_loop import counting_accuracy
+
+    true = dict(metrics.passes_per_lane)
+    counted = vision.sensor.totals
+    overall, per_lane = counting_accuracy(counted, true)
+    timings = vision.timings()
+    busy = timings["render_s"] + timings["detect_s"] + timings["track_count_s"]
+    timings["sumo_control_s"] = round(max(wall_s - busy, 0.0), 3)
+    return {
+        "config": asdict(vision.config),
+        "counted": counted,
+        "true": true,
+        "counting_accuracy": overall,
+        "counting_accuracy_per_lane": per_lane,
+        "timings_s": timings,
+    }
+
+
 def run_ring(
     scenario: RingScenario,
     network: TwoRingNetwork,
@@ -235,6 +290,11 @@ def run_ring(
     lane_road = {a.lane_id: a.road for a in network.approaches}
     roads = tuple(tuple(a.lane_id for a in network.approaches if a.road == r) for r in (0, 1))
 
+    events: EventLog = NULL_LOG
+    if config.event_log is not None:
+        events = JsonlEventLog(config.event_log)
+        events.write("run", 0.0, scenario=asdict(scenario), config=asdict(config), pid=os.getpid())
+
     controller: Controller
     if config.controller == "fixed":
         controller = FixedTimeController(greens, tick_s=config.step_s)
@@ -248,6 +308,19 @@ def run_ring(
                 rules=config.rules,
             ),
             tick_s=config.step_s,
+            log=events,
+        )
+
+    vision = None
+    if config.controller == "smart" and config.sensor == "vision":
+        from signalsight.sim.vision_loop import build_vision
+
+        vision = build_vision(
+            network,
+            config.vision,
+            seed=config.seed,
+            video_dir=None if config.video_dir is None else Path(config.video_dir),
+            video_prefix=f"{scenario.left}-{scenario.right}_",
         )
 
     started = time.perf_counter()
@@ -274,19 +347,34 @@ def run_ring(
     )
     try:
         head = SumoSignalHead(sumo, JUNCTION_ID, lane_road)
-        sequencer = SignalSequencer(head, config.rules)
+        conflicts = ConflictMatrix.from_sumo_net(network.net_file, JUNCTION_ID, head.link_stages)
+        sequencer = SignalSequencer(
+            head, config.rules, GuardConfig(conflicts, fallback_greens_s=greens), log=events
+        )
+        watched = WatchedController(controller, sequencer.guard)
         # the truth sensor's cumulative totals are also the evaluation's passes per lane
         sensor = GroundTruthSensor(sumo, lanes)
+        control_sensor: Sensor = sensor
+        if vision is not None:
+            control_sensor = vision.sensor  # the controller sees the cameras, not SUMO
+        checked = HealthMonitor(
+            control_sensor, lanes, HealthConfig(qmax_veh_h=config.qmax_veh_h), log=events
+        )
         metrics = MetricsCollector(sumo, config.step_s)
         n_steps = round(config.duration_s / config.step_s)
         state = sequencer.start(0.0)
         for k in range(n_steps):
             t = k * config.step_s
             if k > 0:
-                state = sequencer.step(t, controller.decide(t, sensor.read(t), state))
+                measured = checked.read(t)
+                if measured.total:
+                    events.write("count", t, counts=dict(measured.counts))
+                state = sequencer.step(t, watched.decide(t, measured, state))
             sumo.simulationStep()
             sensor.observe()
             metrics.sample()
+            if vision is not None:
+                vision.feed(t + config.step_s, sumo)
             if on_step is not None:
                 on_step(t + config.step_s, sumo)
         result_metrics = metrics.finish(
@@ -296,6 +384,10 @@ def run_ring(
         )
     finally:
         sumo.close()
+        if isinstance(events, JsonlEventLog):
+            events.close()
+        if vision is not None:
+            vision.close()
     wall = time.perf_counter() - started
     transitions = [
         (tr.t_s, tr.state.stage, tr.state.interval.value) for tr in sequencer.transitions
@@ -312,4 +404,7 @@ def run_ring(
         plans=plans,
         transitions=transitions,
         wall_s=wall,
+        guard_violations=sequencer.guard.violations,
+        vision=None if vision is None else _vision_summary(vision, result_metrics, wall),
+        guard_refusals=[r.to_dict() for r in sequencer.guard.refusals + sequencer.guard.faults],
     )

@@ -160,7 +160,7 @@ class WebsterPlan:
         return {
             "greens_s": list(self.greens_s),
             "cycle_s": self.cycle_s,
-            "ideal_cycle_s": None if math.isinf(self.ideal_cycle_s) else self.ideal_cycle_s,
+            "ideal_cycle_s": self.ideal_cycle_s if math.isfinite(self.ideal_cycle_s) else None,
             "ratios": list(self.ratios),
             "y_sum": self.y_sum,
             "formula": self.formula,
@@ -168,6 +168,24 @@ class WebsterPlan:
             "no_demand": self.no_demand,
             "clamped": self.clamped,
         }
+
+
+def _fill_to_budget(
+    greens: tuple[float, ...], ratios: tuple[float, ...], budget_s: float, max_green_s: float
+) -> tuple[float, ...]:
+    """Give green time that max-green clamping freed to the phases still under their maximum,
+    in proportion to their ratios, until the greens fill ``budget_s`` (an oversaturated junction
+    uses its whole maximum cycle) or every phase is at its maximum."""
+    g = list(greens)
+    for _ in range(len(g)):
+        spare = budget_s - sum(g)
+        open_ = [i for i, x in enumerate(g) if x < max_green_s - 1e-9]
+        weight = sum(ratios[i] for i in open_)
+        if spare <= 1e-9 or not open_ or weight <= 0:
+            break
+        for i in open_:
+            g[i] = min(g[i] + spare * ratios[i] / weight, max_green_s)
+    return tuple(g)
 
 
 def plan_greens(
@@ -213,6 +231,12 @@ def plan_greens(
         return WebsterPlan(greens, sum(greens) + lost_s, math.nan, ys, formula, no_demand=True)
 
     oversaturated = y_sum >= lim.saturation_y
+    if not math.isfinite(y_sum):  # absurd ratios overflow the sum: split by proportion only
+        top = max(ys)
+        ys_split = tuple(y / top for y in ys)
+        y_sum = math.inf
+    else:
+        ys_split = ys
     if oversaturated:
         ideal = cycle_paper_s(y_sum, lost_s) if formula == "paper" else math.inf
         cycle = lim.max_cycle_s
@@ -221,8 +245,10 @@ def plan_greens(
             cycle_paper_s(y_sum, lost_s) if formula == "paper" else cycle_webster_s(y_sum, lost_s)
         )
         cycle = min(ideal, lim.max_cycle_s)
-    raw = green_splits_s(ys, cycle, lost_s) if cycle > lost_s else tuple(0.0 for _ in ys)
+    raw = green_splits_s(ys_split, cycle, lost_s) if cycle > lost_s else tuple(0.0 for _ in ys)
     greens = tuple(min(max(g, lim.min_green_s), lim.max_green_s) for g in raw)
+    if oversaturated:
+        greens = _fill_to_budget(greens, ys_split, lim.max_cycle_s - lost_s, lim.max_green_s)
     # a cycle that the maximum cannot hold once minimum greens are added: trim the longest greens
     budget = lim.max_cycle_s - lost_s
     if sum(greens) > budget and n * lim.min_green_s <= budget:

@@ -1,0 +1,84 @@
+"""The cameras of a simulated junction as a pixel feed: SUMO state in, images out, truth withheld.
+
+:class:`SumoCameraFeed` is an ``on_step`` callback for :func:`signalsight.sim.runner.run_ring`.
+At the camera rate it takes the vehicle poses from libsumo, renders every camera, and hands the
+sink a :class:`CameraFrames` — timestamp, camera names and BGR images, nothing else. The renderer's
+ground truth (boxes, ids, visibility) is dropped right here, so whatever consumes the feed (the
+vision sensor) cannot read it, by construction: :class:`CameraFrames` has no field that could hold
+it and the sink is the feed's only output.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from types import ModuleType
+
+from signalsight.sim.cameras import CameraRig, vehicle_poses
+from signalsight.vision.render import Condition, Renderer
+from signalsight.vision.sensor import CameraFrames
+
+__all__ = ["SumoCameraFeed"]
+
+
+FrameSink = Callable[[CameraFrames], None]
+
+
+class SumoCameraFeed:
+    """Renders the rig's cameras at ``fps`` from libsumo and passes pixels only to ``sink``.
+
+    Args:
+        rig: the junction's cameras and road scene.
+        sink: receives every :class:`CameraFrames` (the vision sensor's ``push``).
+        condition: lighting / weather.
+        fps: camera frame rate (the paper's 5 frames/s).
+        seed: seeds vehicle colours, textures and sensor noise (camera ``i`` uses ``seed + i``).
+
+    Attributes:
+        render_s: wall seconds spent taking poses and rendering (for the time breakdown).
+    """
+
+    def __init__(
+        self,
+        rig: CameraRig,
+        sink: FrameSink,
+        condition: Condition | str = "day",
+        *,
+        fps: float = 5.0,
+        seed: int = 0,
+    ) -> None:
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be > 0 frames/s, got {fps}")
+        self.rig = rig
+        self.fps = float(fps)
+        self.seed = int(seed)
+        self._sink = sink
+        self._renderers = [
+            Renderer(c, rig.scene, condition, seed=self.seed + i) for i, c in enumerate(rig.cameras)
+        ]
+        self._names = tuple(c.name for c in rig.cameras)
+        self._frame = 0
+        self.render_s = 0.0
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self._names
+
+    @property
+    def frames_rendered(self) -> int:
+        return self._frame
+
+    def due(self, t_s: float) -> bool:
+        """Whether a frame is due at ``t_s`` (frame ``k`` at ``k / fps``, small float tolerance)."""
+        return t_s + 1e-6 >= self._frame / self.fps
+
+    def __call__(self, t_s: float, sumo: ModuleType) -> None:
+        if not self.due(t_s):
+            return
+        started = time.perf_counter()
+        poses = vehicle_poses(sumo, seed=self.seed, near_xy_m=self.rig.junction_xy_m)
+        images = tuple(r.render(poses).image for r in self._renderers)  # truth dropped here
+        self._frame += 1
+        self.render_s += time.perf_counter() - started
+        self._sink(CameraFrames(float(t_s), self._frame, self._names, images))

@@ -1,0 +1,228 @@
+"""The vision sensor: junction camera frames in, stop-line counts per approach lane out.
+
+This is the paper's measurement chain (Sec. III-C) behind the :class:`~signalsight.traffic.
+measurements.Sensor` contract, so the Webster controller cannot tell it from the SUMO truth
+sensor: every frame goes detector → tracker → two-sector counter (one
+:class:`~signalsight.vision.pipeline.JunctionPipeline` for the four cameras), and ``read(t_s)``
+returns the vehicles counted since the previous read.
+
+It sees pixels only. Its one input is :class:`CameraFrames` (timestamp, camera names, images);
+it holds no simulator handle and takes no ground truth, so a run whose truth is withheld gives
+the same counts (tested).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from signalsight.traffic.measurements import Measurements
+
+if TYPE_CHECKING:  # keep this module light: run configs import VisionConfig from it
+    import supervision as sv
+
+    from signalsight.vision.detect.base import Detector
+    from signalsight.vision.pipeline import FrameResult, JunctionPipeline
+
+__all__ = ["CameraFrames", "TimedDetector", "VisionConfig", "VisionSensor", "VisionTimings"]
+
+
+@dataclass(frozen=True)
+class CameraFrames:
+    """What the junction's cameras saw at one instant: pixels and a timestamp only.
+
+    Attributes:
+        t_s: capture time (seconds; simulation or monotonic clock).
+        index: frame number, 1-based, the same for every camera.
+        names: camera names, in the order of ``images``.
+        images: one BGR ``uint8`` ``H x W x 3`` image per camera.
+    """
+
+    t_s: float
+    index: int
+    names: tuple[str, ...]
+    images: tuple[np.ndarray, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.names) != len(self.images):
+            raise ValueError(
+                f"expected one image per camera name, got {len(self.images)} images "
+                f"for {len(self.names)} names"
+            )
+        for name, image in zip(self.names, self.images, strict=True):
+            if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3:
+                raise ValueError(f"camera {name!r}: expected an H x W x 3 uint8 image")
+
+
+@dataclass(frozen=True)
+class VisionConfig:
+    """How the vision sensor sees: cameras, detector, tracker, counter.
+
+    Attributes:
+        backend: detector backend (``bundled``, ``bgsub``, ``darknet``, ``onnx``).
+        backend_options: constructor options of the backend (paths, thresholds), as pairs.
+        tracker: ``bytetrack``, ``sort``, ``ocsort`` or ``deepsort``.
+        counter: counter preset (``paper``, ``robust``, ... see ``COUNTER_PRESETS``).
+        condition: lighting / weather of the rendered cameras.
+        fps: camera frame rate (the paper's 5 frames/s).
+        width_px: rendered frame width.
+        height_px: rendered frame height.
+    """
+
+    backend: str = "bundled"
+    backend_options: tuple[tuple[str, object], ...] = ()
+    tracker: str = "bytetrack"
+    counter: str = "paper"
+    condition: str = "day"
+    fps: float = 5.0
+    width_px: int = 640
+    height_px: int = 360
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"camera fps must be > 0 frames/s, got {self.fps}")
+        for name in ("width_px", "height_px"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 32:
+                raise ValueError(f"{name} must be an integer >= 32 pixels, got {v!r}")
+
+
+@dataclass
+class VisionTimings:
+    """Wall seconds per stage, summed over a run (the feed adds ``render_s``)."""
+
+    frames: int = 0
+    detect_s: float = 0.0
+    track_count_s: float = 0.0
+
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "frames": self.frames,
+            "detect_s": round(self.detect_s, 3),
+            "track_count_s": round(self.track_count_s, 3),
+        }
+
+
+FrameObserver = Callable[[CameraFrames, Mapping[str, "FrameResult"]], None]
+
+
+class TimedDetector:
+    """A detector that adds the wall time of its calls to ``busy_s`` (for the time breakdown)."""
+
+    def __init__(self, inner: Detector) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.busy_s = 0.0
+
+    @property
+    def config(self) -> object:
+        return self.inner.config
+
+    def detect(self, frame: np.ndarray) -> sv.Detections:
+        started = time.perf_counter()
+        try:
+            return self.inner.detect(frame)
+        finally:
+            self.busy_s += time.perf_counter() - started
+
+    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
+        started = time.perf_counter()
+        try:
+            return self.inner.detect_batch(frames)
+        finally:
+            self.busy_s += time.perf_counter() - started
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+
+class VisionSensor:
+    """Counts per approach lane from camera frames.
+
+    Args:
+        pipeline: the junction's :class:`~signalsight.vision.pipeline.JunctionPipeline`.
+        camera_lanes: camera name → the approach lane id it counts (what ``read`` reports).
+        on_frame: optional observer called with each frame and the pipeline's per-camera results
+            (the annotated-video writer); it cannot change the counts.
+    """
+
+    name = "vision"
+
+    def __init__(
+        self,
+        pipeline: JunctionPipeline,
+        camera_lanes: Mapping[str, str],
+        *,
+        on_frame: FrameObserver | None = None,
+    ) -> None:
+        if not camera_lanes:
+            raise ValueError("expected at least one camera -> lane mapping, got none")
+        self.pipeline = pipeline
+        self.camera_lanes = dict(camera_lanes)
+        self.on_frame = on_frame
+        self.timings = VisionTimings()
+        self.reset()
+
+    @property
+    def lanes(self) -> tuple[str, ...]:
+        return tuple(self.camera_lanes.values())
+
+    @property
+    def totals(self) -> dict[str, int]:
+        return dict(self._totals)
+
+    def reset(self) -> None:
+        reset = getattr(self.pipeline, "reset", None)
+        if reset is not None:
+            reset()
+        self._pending = dict.fromkeys(self.lanes, 0)
+        self._totals = dict.fromkeys(self.lanes, 0)
+        self._last_read_s: float | None = None
+        self._last_frame_s: float | None = None
+
+    def push(self, frames: CameraFrames) -> None:
+        """Run one instant's frames through the pipeline and add the crossings they show."""
+        if not isinstance(frames, CameraFrames):
+            raise TypeError(f"VisionSensor takes CameraFrames (pixels only), got {type(frames)}")
+        unknown = [n for n in frames.names if n not in self.camera_lanes]
+        if unknown:
+            raise ValueError(
+                f"frames from unknown camera(s) {unknown}: expected {sorted(self.camera_lanes)}"
+            )
+        if self._last_frame_s is not None and frames.t_s < self._last_frame_s:
+            raise ValueError(
+                f"frame timestamps must not go backwards, got {frames.t_s} s after "
+                f"{self._last_frame_s} s"
+            )
+        self._last_frame_s = frames.t_s
+        started = time.perf_counter()
+        detect_before = self._detect_s()
+        results = self.pipeline.process(
+            dict(zip(frames.names, frames.images, strict=True)), frames.t_s
+        )
+        detect = self._detect_s() - detect_before
+        self.timings.frames += len(frames.images)
+        self.timings.detect_s += detect
+        self.timings.track_count_s += time.perf_counter() - started - detect
+        for name in frames.names:
+            n = sum(c.vehicles for c in results[name].crossings)
+            lane = self.camera_lanes[name]
+            self._pending[lane] += n
+            self._totals[lane] += n
+        if self.on_frame is not None:
+            self.on_frame(frames, results)
+
+    def _detect_s(self) -> float:
+        return float(getattr(self.pipeline.detector, "busy_s", 0.0))
+
+    def read(self, t_s: float) -> Measurements:
+        since = t_s if self._last_read_s is None else self._last_read_s
+        m = Measurements(t_s=t_s, since_s=since, counts=self._pending)
+        self._pending = dict.fromkeys(self.lanes, 0)
+        self._last_read_s = t_s
+        return m
