@@ -1,0 +1,173 @@
+import json
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+
+from signalsight.vision.dataset import is_target, labelled_frames
+from signalsight.vision.detect.base import create_detector
+from signalsight.vision.detect.bundled import (
+    BundledConfig,
+    BundledDetector,
+    decode_centernet,
+    default_model_path,
+    letterbox,
+)
+from signalsight.vision.detect.evaluate import MetricsAccumulator, match_frame
+
+
+@pytest.fixture(scope="module")
+def detector():
+    return BundledDetector()
+
+
+def _decode(heat, box, **kw):
+    args = {
+        "scale": 1.0,
+        "frame_hw": (64, 64),
+        "stride": 4,
+        "score_threshold": 0.3,
+        "nms_iou": 0.6,
+        "max_detections": 10,
+    }
+    return decode_centernet(heat, box, **{**args, **kw})
+
+
+def test_shipped_model_and_card_are_in_the_package():
+    path = default_model_path()
+    assert path.is_file()
+    assert path.stat().st_size < 2 * 1024 * 1024
+    card = json.loads(path.with_suffix(".json").read_text())
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    (inp,) = session.get_inputs()
+    assert inp.shape[1:] == [card["input"]["height_px"], card["input"]["width_px"], 3]
+    assert not isinstance(inp.shape[0], int)  # dynamic batch axis
+    assert card["classes"] == ["vehicle"]
+    assert card["data"]["split"] == "train"
+    assert min(card["data"]["scene_seeds"]) >= 1000
+
+
+def test_create_detector_gives_the_bundled_backend(detector):
+    made = create_detector("bundled", score_threshold=0.4)
+    assert isinstance(made, BundledDetector)
+    assert made.config.score_threshold == 0.4
+    assert detector.config == BundledConfig()
+    assert detector.model_card is not None
+
+
+def test_decode_maps_a_peak_back_through_the_letterbox_scale():
+    heat = np.zeros((1, 8, 8), np.float32)
+    box = np.zeros((4, 8, 8), np.float32)
+    heat[0, 2, 3] = 0.8
+    box[:, 2, 3] = (np.log(12.0), np.log(6.0), 0.25, 0.75)
+    d = _decode(heat, box, scale=0.5, frame_hw=(128, 128))
+    # centre (3.25, 2.75) cells = (13, 11) input px = (26, 22) frame px; size 24 x 12 frame px
+    assert d.xyxy.tolist() == [[14.0, 16.0, 38.0, 28.0]]
+    assert d.class_id.tolist() == [0]
+    assert d.data["class_name"].tolist() == ["vehicle"]
+
+
+def test_decode_threshold_clipping_nms_and_limit():
+    heat = np.zeros((1, 8, 8), np.float32)
+    box = np.zeros((4, 8, 8), np.float32)
+    heat[0, 4, 4], heat[0, 4, 6], heat[0, 0, 0], heat[0, 7, 7] = 0.9, 0.7, 0.5, 0.2
+    box[:2] = np.log(16.0)
+    d = _decode(heat, box)
+    # 16 px boxes 8 px apart: IoU 1/3, kept at nms_iou 0.6, dropped at 0.3; (7,7) under threshold
+    assert sorted(d.confidence.tolist()) == pytest.approx([0.5, 0.7, 0.9])
+    assert _decode(heat, box, nms_iou=0.3).confidence.tolist() == pytest.approx([0.9, 0.5])
+    corner = d.xyxy[np.argmin(d.confidence)]
+    assert corner.tolist() == [0.0, 0.0, 8.0, 8.0]  # clipped to the frame
+    assert len(_decode(heat, box, max_detections=1)) == 1
+    assert len(_decode(heat * 0, box)) == 0
+
+
+def test_letterbox_pads_right_and_bottom():
+    img = np.full((180, 320, 3), 7, np.uint8)
+    out, scale = letterbox(img, (192, 320))
+    assert scale == 1.0 and out.shape == (192, 320, 3)
+    assert (out[:180] == 7).all() and (out[180:] == 114).all()
+    same, _ = letterbox(np.zeros((192, 320, 3), np.uint8), (192, 320))
+    assert same.shape == (192, 320, 3) and not same.any()
+
+
+def test_batch_equals_single_frames(detector):
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 255, (360, 640, 3), dtype=np.uint8) for _ in range(3)]
+    frames.append(np.full((180, 320, 3), 90, np.uint8))
+    batch = detector.detect_batch(frames)
+    assert len(batch) == 4
+    for frame, d in zip(frames, batch, strict=True):
+        single = detector.detect(frame)
+        np.testing.assert_allclose(d.xyxy, single.xyxy, atol=1e-3)
+        assert d.xyxy.dtype == np.float32 and d.confidence.dtype == np.float32
+    assert detector.detect_batch([]) == []
+
+
+@pytest.mark.parametrize(
+    ("frame", "match"),
+    [
+        (np.zeros((10, 10, 3), np.float32), "dtype uint8"),
+        (np.zeros((10, 10), np.uint8), "H x W x 3"),
+        (np.zeros((10, 10, 4), np.uint8), "H x W x 3"),
+        (np.zeros((0, 10, 3), np.uint8), "empty frame"),
+        ([[0]], "numpy array"),
+    ],
+)
+def test_bad_frames_raise(detector, frame, match):
+    with pytest.raises(ValueError, match=match):
+        detector.detect(frame)
+
+
+def test_missing_and_corrupt_model_files_name_the_file(tmp_path):
+    missing = tmp_path / "nope.onnx"
+    with pytest.raises(OSError, match=r"nope\.onnx"):
+        BundledDetector(model=str(missing))
+    corrupt = tmp_path / "corrupt.onnx"
+    corrupt.write_bytes(b"not an onnx model")
+    with pytest.raises(ValueError, match=r"corrupt\.onnx"):
+        BundledDetector(model=str(corrupt))
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"score_threshold": 0.0}, "score_threshold"),
+        ({"nms_iou": 1.5}, "nms_iou"),
+        ({"max_detections": 0}, "max_detections"),
+        ({"input_width_px": 322}, "multiple of the stride"),
+        ({"intra_op_threads": 0}, "intra_op_threads"),
+    ],
+)
+def test_bad_config_raises(options, match):
+    with pytest.raises(ValueError, match=match):
+        BundledConfig(**options)
+
+
+def test_input_size_other_than_the_models_is_refused():
+    with pytest.raises(ValueError, match="expected input N x 256 x 320 x 3"):
+        BundledDetector(input_height_px=256)
+
+
+# Regression on a fixed clip of evaluation seeds (never used in training). Tolerance: the shipped
+# model measures precision 0.87 / recall 0.83 by day on evaluation seeds 100-105 (docs/detector.md;
+# the 0.98 target is NOT met yet); this clip of other seeds must stay above 0.7 for both, so
+# a broken decode, letterbox or model file fails while the small-sample spread does not.
+@pytest.mark.sumo
+@pytest.mark.slow
+@pytest.mark.parametrize(("width", "height"), [(640, 360), (320, 192)])
+def test_finds_the_planted_vehicles_by_day(detector, width, height):
+    acc = MetricsAccumulator()
+    for seed in (17, 18):
+        frames = labelled_frames(
+            seed, "day", split="eval", n_frames=3, fps=1.0, width=width, height=height
+        )
+        for f in frames:
+            d = detector.detect(f.image)
+            targets = [o.box_xyxy for o in f.objects if is_target(o, image_height_px=height)]
+            ignore = [o.box_xyxy for o in f.objects if not is_target(o, image_height_px=height)]
+            acc.add(match_frame(d.xyxy, d.confidence, targets, ignore))
+    result = acc.result()
+    assert result.n_targets >= 40
+    assert result.recall >= 0.7, result
+    assert result.precision >= 0.7, result
