@@ -1,7 +1,7 @@
 """The fault suite of issue 8: each case is one named test; its pass criterion is its docstring.
 
-Cases 11 (frame-rate jitter through the vision pipeline) and 12 (a hanging stream read and its
-watchdog) belong to the vision pipeline and are tested there, not here.
+Cases 11 (frame-rate jitter through the vision loop) and 12 (a hanging stream read and its
+watchdog) run the vision side; they are at the end.
 
 The junction of the non-SUMO cases is the two-ring junction: road A (stage 0) has lanes ``n`` and
 ``s`` on links 0 and 2, road B (stage 1) lanes ``e`` and ``w`` on links 1 and 3; links of different
@@ -790,3 +790,91 @@ def test_case15_killed_sumo_run_leaves_a_readable_log(tmp_path):
     assert read.events[0]["kind"] == "run" and kinds.get("plan", 0) >= 3 and kinds.get("count")
     assert [e["seq"] for e in read.events] == list(range(len(read.events)))
     assert len(read.skipped) <= 1
+
+
+# --- cases 11 and 12: the vision side -------------------------------------------------------
+
+
+@pytest.mark.sumo
+@pytest.mark.slow
+def test_case11_frame_rate_jitter_keeps_the_greens():
+    """Pass: the vision loop fed at an irregular 3-10 frames/s with bursts (seeded) chooses mean
+    greens per road within ±10 % of the steady 5 frames/s run, counts within 2 % of it, and no
+    guard violation (63/14 vehicles, 240 s, 0.1 s steps so that 10 frames/s is possible)."""
+    from dataclasses import replace
+
+    from signalsight.sim.network import build_two_ring_network
+    from signalsight.sim.runner import RunConfig, run_ring
+    from signalsight.sim.scenario import RingScenario
+    from signalsight.vision.sensor import VisionConfig
+
+    net = build_two_ring_network()
+    steady_cfg = RunConfig(
+        controller="smart",
+        sensor="vision",
+        duration_s=240.0,
+        step_s=0.1,
+        vision=VisionConfig(width_px=320, height_px=180),
+    )
+    jitter_cfg = replace(steady_cfg, vision=replace(steady_cfg.vision, jitter_seed=3))
+    steady = run_ring(RingScenario(63, 14), net, steady_cfg)
+    jitter = run_ring(RingScenario(63, 14), net, jitter_cfg)
+    frames = jitter.vision["timings_s"]["frames"] / 4
+    assert frames != steady.vision["timings_s"]["frames"] / 4  # the rate really changed
+    assert jitter.guard_violations == 0 and steady.guard_violations == 0
+    n_steady = sum(steady.vision["counted"].values())
+    n_jitter = sum(jitter.vision["counted"].values())
+    assert abs(n_jitter - n_steady) <= 0.02 * n_steady
+    for road in (0, 1):
+        g_steady = np.mean([c["greens_s"][road] for c in steady.cycles])
+        g_jitter = np.mean([c["greens_s"][road] for c in jitter.cycles])
+        assert abs(g_jitter - g_steady) <= 0.10 * g_steady, (road, g_steady, g_jitter)
+
+
+@pytest.mark.slow
+def test_case12_hanging_stream_read_is_noticed_and_reconnected():
+    """Pass: a stream whose read blocks forever is noticed by the watchdog within 5 s (its
+    default read timeout), reopened, and the consumer keeps receiving frames; it never waits
+    on the hung read."""
+    import threading
+
+    from signalsight.vision.stream import FrameSource
+
+    release = threading.Event()
+
+    class Capture:
+        def __init__(self, hang_at):
+            self.k, self.hang_at = 0, hang_at
+
+        def isOpened(self):
+            return True
+
+        def read(self):
+            if self.k == self.hang_at:
+                release.wait(60)
+                return False, None
+            self.k += 1
+            return True, np.full((4, 6, 3), self.k, np.uint8)
+
+        def get(self, prop):
+            return 5.0
+
+        def release(self):
+            pass
+
+    captures = [Capture(hang_at=2), Capture(hang_at=None)]
+    source = FrameSource(
+        "rtsp://camera/1", max_retries=1, backoff_s=0.01, capture_factory=lambda s: captures.pop(0)
+    )
+    got, times = [], []
+    t0 = time.monotonic()
+    try:
+        for frame in source:
+            got.append(int(frame.image[0, 0, 0]))
+            times.append(time.monotonic() - t0)
+            if len(got) == 4:
+                break
+    finally:
+        release.set()
+    assert got == [1, 2, 1, 2]
+    assert times[2] - times[1] < 5.0 + 1.0  # noticed within the 5 s timeout (+ reopen slack)

@@ -15,6 +15,8 @@ import time
 from collections.abc import Callable
 from types import ModuleType
 
+import numpy as np
+
 from signalsight.sim.cameras import CameraRig, vehicle_poses
 from signalsight.vision.render import Condition, Renderer
 from signalsight.vision.sensor import CameraFrames
@@ -34,6 +36,10 @@ class SumoCameraFeed:
         condition: lighting / weather.
         fps: camera frame rate (the paper's 5 frames/s).
         seed: seeds vehicle colours, textures and sensor noise (camera ``i`` uses ``seed + i``).
+        jitter_seed: ``None`` for a steady rate; else a seeded irregular rate, the way a real
+            network camera delivers: each interval drawn between 1/10 s and 1/3 s (10 to 3
+            frames/s), with bursts of five frames at 1/10 s one interval in ten. Frames can only
+            fall on simulation steps, so use a step of 0.1 s or less.
 
     Attributes:
         render_s: wall seconds spent taking poses and rendering (for the time breakdown).
@@ -47,6 +53,7 @@ class SumoCameraFeed:
         *,
         fps: float = 5.0,
         seed: int = 0,
+        jitter_seed: int | None = None,
     ) -> None:
         if not (math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be > 0 frames/s, got {fps}")
@@ -59,6 +66,9 @@ class SumoCameraFeed:
         ]
         self._names = tuple(c.name for c in rig.cameras)
         self._frame = 0
+        self._next_s = 0.0
+        self._rng = None if jitter_seed is None else np.random.default_rng([jitter_seed, 11])
+        self._burst = 0
         self.render_s = 0.0
 
     @property
@@ -70,8 +80,23 @@ class SumoCameraFeed:
         return self._frame
 
     def due(self, t_s: float) -> bool:
-        """Whether a frame is due at ``t_s`` (frame ``k`` at ``k / fps``, small float tolerance)."""
-        return t_s + 1e-6 >= self._frame / self.fps
+        """Whether a frame is due at ``t_s`` (steady: frame ``k`` at ``k / fps``; small float
+        tolerance)."""
+        return t_s + 1e-6 >= self._next_s
+
+    def _advance(self, t_s: float) -> None:
+        if self._rng is None:
+            self._next_s = self._frame / self.fps
+            return
+        if self._burst > 0:
+            self._burst -= 1
+            interval = 0.1
+        elif self._rng.random() < 0.1:
+            self._burst = 4
+            interval = 0.1
+        else:
+            interval = float(self._rng.uniform(0.1, 1.0 / 3.0))
+        self._next_s = t_s + interval
 
     def __call__(self, t_s: float, sumo: ModuleType) -> None:
         if not self.due(t_s):
@@ -80,5 +105,6 @@ class SumoCameraFeed:
         poses = vehicle_poses(sumo, seed=self.seed, near_xy_m=self.rig.junction_xy_m)
         images = tuple(r.render(poses).image for r in self._renderers)  # truth dropped here
         self._frame += 1
+        self._advance(t_s)
         self.render_s += time.perf_counter() - started
         self._sink(CameraFrames(float(t_s), self._frame, self._names, images))

@@ -123,7 +123,14 @@ def build_vision(
     if video_dir is not None:
         videos = AnnotatedVideos(pipeline, Path(video_dir), config.fps, prefix=video_prefix)
     sensor = VisionSensor(pipeline, {c.name: lane_of[c.name] for c in rig.cameras}, on_frame=videos)
-    feed = SumoCameraFeed(rig, sensor.push, config.condition, fps=config.fps, seed=seed)
+    feed = SumoCameraFeed(
+        rig,
+        sensor.push,
+        config.condition,
+        fps=config.fps,
+        seed=seed,
+        jitter_seed=config.jitter_seed,
+    )
     return VisionLoop(config, rig, sensor, feed, videos)
 
 

@@ -72,6 +72,8 @@ class VisionConfig:
         fps: camera frame rate (the paper's 5 frames/s).
         width_px: rendered frame width.
         height_px: rendered frame height.
+        jitter_seed: ``None`` for a steady frame rate, else a seeded irregular one (3-10
+            frames/s with bursts; see :class:`~signalsight.sim.camera_feed.SumoCameraFeed`).
     """
 
     backend: str = "bundled"
@@ -82,6 +84,7 @@ class VisionConfig:
     fps: float = 5.0
     width_px: int = 640
     height_px: int = 360
+    jitter_seed: int | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.fps) and self.fps > 0):
