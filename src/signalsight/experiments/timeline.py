@@ -31,6 +31,7 @@ def timeline_figure(run: dict[str, Any], path: Path, *, title: str = "") -> Path
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.patches
     import matplotlib.pyplot as plt
 
     end_s = float(run["duration_s"])
@@ -48,6 +49,18 @@ def timeline_figure(run: dict[str, Any], path: Path, *, title: str = "") -> Path
         )
     ax.set_yticks(range(n_roads), [f"road {r}" for r in range(n_roads)])
     ax.set_ylim(-0.6, n_roads - 0.4)
+    ax.set_xlim(0, end_s)
+    handles = [
+        matplotlib.patches.Patch(color=_COLOURS[k], label=k) for k in ("green", "amber", "red")
+    ]
+    ax.legend(
+        handles=handles,
+        fontsize=8,
+        loc="lower right",
+        bbox_to_anchor=(1.0, 1.0),
+        ncols=3,
+        frameon=False,
+    )
     ax.set_title(title or "signal timeline", loc="left")
 
     ax = axes[1]
@@ -55,15 +68,17 @@ def timeline_figure(run: dict[str, Any], path: Path, *, title: str = "") -> Path
     for road in range(n_roads):
         xs = [c["start_s"] for c in cycles if len(c["greens_s"]) > road]
         ys = [c["greens_s"][road] for c in cycles if len(c["greens_s"]) > road]
-        ax.step(xs, ys, where="post", label=f"green road {road}")
-    ax.step(
-        [c["start_s"] for c in cycles],
-        [c["cycle_s"] for c in cycles],
-        where="post",
-        color="black",
-        linestyle="--",
-        label="cycle",
-    )
+        if ys:  # each cycle's value holds until the next cycle starts (the last: the run's end)
+            ax.step([*xs, end_s], [*ys, ys[-1]], where="post", label=f"green road {road}")
+    if cycles:
+        ax.step(
+            [*(c["start_s"] for c in cycles), end_s],
+            [*(c["cycle_s"] for c in cycles), cycles[-1]["cycle_s"]],
+            where="post",
+            color="black",
+            linestyle="--",
+            label="cycle",
+        )
     ax.set_ylabel("seconds per cycle")
     ax.legend(fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
