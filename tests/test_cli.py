@@ -6,6 +6,8 @@ import pytest
 
 from signalsight.cli import main
 
+SMART = ["simulate", "--group", "80/20", "--controller", "smart", "--duration", "5"]
+
 
 @pytest.mark.parametrize(
     ("argv", "match"),
@@ -36,6 +38,20 @@ from signalsight.cli import main
         ),
         pytest.param(["simulate", "--left", "5"], "--right", id="missing-right"),
         pytest.param(["reproduce", "--experiment", "3"], "--experiment", id="unknown-experiment"),
+        pytest.param(["reproduce", "--sensor", "eyes"], "--sensor", id="unknown-sensor"),
+        pytest.param(
+            [*SMART, "--backend", "nope"], "unknown detector backend", id="unknown-backend"
+        ),
+        pytest.param([*SMART, "--detector-option", "=1"], "KEY=VALUE", id="bad-detector-option"),
+        pytest.param(
+            [*SMART, "--detector-option", "foo=1"], "unexpected keyword", id="unknown-option"
+        ),
+        pytest.param([*SMART, "--condition", "snow"], "--condition", id="unknown-condition"),
+        pytest.param(
+            [*SMART, "--backend", "darknet", "--detector-option", "weights=/no/such.weights"],
+            "not found",
+            id="missing-weights",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, match, capsys):

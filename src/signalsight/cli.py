@@ -131,9 +131,13 @@ def _vision_config(
     pairs = []
     for item in options or ():
         key, sep, value = item.partition("=")
-        if not sep or not key:
+        if not sep or not key.strip().isidentifier():
             raise ValueError(f"--detector-option expects KEY=VALUE, got {item!r}")
-        pairs.append((key.strip(), value.strip()))
+        try:  # numbers, true/false and lists as JSON; anything else (paths) as text
+            parsed: Any = json.loads(value)
+        except json.JSONDecodeError:
+            parsed = value.strip()
+        pairs.append((key.strip(), parsed))
     return VisionConfig(
         backend=backend, backend_options=tuple(pairs), condition=condition, tracker=tracker
     )

@@ -112,7 +112,11 @@ def build_vision(
         lane_names={a.lane_id: a.name for a in network.approaches},
     )
     lane_of = {a.name: a.lane_id for a in network.approaches}
-    detector = TimedDetector(create_detector(config.backend, **dict(config.backend_options)))
+    try:
+        inner = create_detector(config.backend, **dict(config.backend_options))
+    except TypeError as exc:  # an option the backend's config does not have
+        raise ValueError(f"detector backend {config.backend!r}: {exc}") from None
+    detector = TimedDetector(inner)
     cameras = {}
     for camera, lane in zip(rig.cameras, rig.lanes, strict=True):
         counter = create_counter(sectors_for_lane(camera, lane, name=camera.name), config.counter)
