@@ -50,11 +50,6 @@ def _groups(rows: Sequence[dict[str, Any]], experiment: int) -> list[dict[str, d
     return [g for g in by_group.values() if "fixed" in g and len(g) > 1]
 
 
-def _pairs(rows: Sequence[dict[str, Any]], experiment: int) -> list[tuple[dict, dict]]:
-    """(fixed, smart) per group; smart is the truth-sensor run where there is one."""
-    return [(g["fixed"], g.get("truth") or g["vision"]) for g in _groups(rows, experiment)]
-
-
 def _fmt(x: float | None, digits: int = 3) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
 

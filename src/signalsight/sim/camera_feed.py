@@ -71,14 +71,6 @@ class SumoCameraFeed:
         self._burst = 0
         self.render_s = 0.0
 
-    @property
-    def names(self) -> tuple[str, ...]:
-        return self._names
-
-    @property
-    def frames_rendered(self) -> int:
-        return self._frame
-
     def due(self, t_s: float) -> bool:
         """Whether a frame is due at ``t_s`` (steady: frame ``k`` at ``k / fps``; small float
         tolerance)."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from types import ModuleType
 
-from signalsight.traffic.measurements import Measurements
+from signalsight.traffic.measurements import Measurements, PendingCounts
 
 __all__ = ["GroundTruthSensor", "LaneExitCounter"]
 
@@ -69,18 +69,13 @@ class GroundTruthSensor:
 
     def reset(self) -> None:
         self._counter.reset()
-        self._pending = dict.fromkeys(self._counter.lanes, 0)
-        self._last_read_s: float | None = None
+        self._pending = PendingCounts(self._counter.lanes)
 
     def observe(self) -> None:
         lane_ids = self._sumo.lane.getLastStepVehicleIDs
         counts = self._counter.update({lane: lane_ids(lane) for lane in self._counter.lanes})
         for lane, c in counts.items():
-            self._pending[lane] += c
+            self._pending.add(lane, c)
 
     def read(self, t_s: float) -> Measurements:
-        since = t_s if self._last_read_s is None else self._last_read_s
-        m = Measurements(t_s=t_s, since_s=since, counts=self._pending)
-        self._pending = dict.fromkeys(self._counter.lanes, 0)
-        self._last_read_s = t_s
-        return m
+        return self._pending.take(t_s)

@@ -6,12 +6,12 @@ it lives here, below both ``control`` and ``vision``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Protocol, runtime_checkable
 
-__all__ = ["Measurements", "Sensor"]
+__all__ = ["Measurements", "PendingCounts", "Sensor"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,39 @@ class Measurements:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+class PendingCounts:
+    """What a counting sensor holds between reads: counts per lane since the last read, the
+    running totals, and the time of the last read. Both the truth and the vision sensor use it.
+
+    >>> p = PendingCounts(["a", "b"])
+    >>> p.add("a", 2)
+    >>> m = p.take(1.0)
+    >>> dict(m.counts), p.totals
+    ({'a': 2, 'b': 0}, {'a': 2, 'b': 0})
+    """
+
+    def __init__(self, lanes: Iterable[str]) -> None:
+        self.lanes = tuple(lanes)
+        self.reset()
+
+    def reset(self) -> None:
+        self._pending = dict.fromkeys(self.lanes, 0)
+        self.totals = dict.fromkeys(self.lanes, 0)
+        self._last_read_s: float | None = None
+
+    def add(self, lane: str, n: int) -> None:
+        self._pending[lane] += n
+        self.totals[lane] += n
+
+    def take(self, t_s: float) -> Measurements:
+        """The counts since the previous take (the first take's interval is empty)."""
+        since = t_s if self._last_read_s is None else self._last_read_s
+        m = Measurements(t_s=t_s, since_s=since, counts=self._pending)
+        self._pending = dict.fromkeys(self.lanes, 0)
+        self._last_read_s = t_s
+        return m
 
 
 @runtime_checkable

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from signalsight.traffic.measurements import Measurements
+from signalsight.traffic.measurements import Measurements, PendingCounts
 
 if TYPE_CHECKING:  # keep this module light: run configs import VisionConfig from it
     import supervision as sv
@@ -103,13 +103,6 @@ class VisionTimings:
     detect_s: float = 0.0
     track_count_s: float = 0.0
 
-    def to_dict(self) -> dict[str, float]:
-        return {
-            "frames": self.frames,
-            "detect_s": round(self.detect_s, 3),
-            "track_count_s": round(self.track_count_s, 3),
-        }
-
 
 FrameObserver = Callable[[CameraFrames, Mapping[str, "FrameResult"]], None]
 
@@ -177,15 +170,13 @@ class VisionSensor:
 
     @property
     def totals(self) -> dict[str, int]:
-        return dict(self._totals)
+        return dict(self._pending.totals)
 
     def reset(self) -> None:
         reset = getattr(self.pipeline, "reset", None)
         if reset is not None:
             reset()
-        self._pending = dict.fromkeys(self.lanes, 0)
-        self._totals = dict.fromkeys(self.lanes, 0)
-        self._last_read_s: float | None = None
+        self._pending = PendingCounts(self.lanes)
         self._last_frame_s: float | None = None
 
     def push(self, frames: CameraFrames) -> None:
@@ -212,11 +203,8 @@ class VisionSensor:
         self.timings.frames += len(frames.images)
         self.timings.detect_s += detect
         self.timings.track_count_s += time.perf_counter() - started - detect
-        for name in frames.names:
-            n = sum(c.vehicles for c in results[name].crossings)
-            lane = self.camera_lanes[name]
-            self._pending[lane] += n
-            self._totals[lane] += n
+        for name in frames.names:  # a merged box's crossing counts its vehicles
+            self._pending.add(self.camera_lanes[name], sum(results[name].counts().values()))
         if self.on_frame is not None:
             self.on_frame(frames, results)
 
@@ -224,8 +212,4 @@ class VisionSensor:
         return float(getattr(self.pipeline.detector, "busy_s", 0.0))
 
     def read(self, t_s: float) -> Measurements:
-        since = t_s if self._last_read_s is None else self._last_read_s
-        m = Measurements(t_s=t_s, since_s=since, counts=self._pending)
-        self._pending = dict.fromkeys(self.lanes, 0)
-        self._last_read_s = t_s
-        return m
+        return self._pending.take(t_s)

@@ -27,6 +27,7 @@ import supervision as sv
 from signalsight.vision.detect.base import check_frame, register_detector
 from signalsight.vision.detect.yolo import (
     VEHICLE_CLASSES,
+    config_options,
     decode_darknet,
     letterbox,
     load_names,
@@ -190,15 +191,7 @@ class DarknetDetector:
         if config is None:
             if "weights" not in options:
                 raise ValueError("darknet backend: expected weights=PATH (a Darknet .weights file)")
-            opts = dict(options)
-            if isinstance(opts.get("names"), list):
-                opts["names"] = tuple(opts["names"])  # type: ignore[arg-type]
-            c = opts.get("classes")
-            if isinstance(c, str):
-                opts["classes"] = tuple(c.split(","))
-            elif isinstance(c, list):
-                opts["classes"] = tuple(c)
-            opts = {k: str(v) if k in ("cfg", "weights") else v for k, v in opts.items()}
+            opts = config_options(options, path_keys=("cfg", "weights"))
             config = DarknetConfig(**opts)  # type: ignore[arg-type]
         elif options:
             raise ValueError(f"give either config= or options, not both (got {sorted(options)})")

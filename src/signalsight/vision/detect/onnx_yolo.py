@@ -20,6 +20,7 @@ import supervision as sv
 from signalsight.vision.detect.base import check_frame, register_detector
 from signalsight.vision.detect.yolo import (
     VEHICLE_CLASSES,
+    config_options,
     decode_yolo_tensor,
     detect_layout,
     letterbox,
@@ -92,14 +93,7 @@ class OnnxYoloDetector:
         if config is None:
             if "model" not in options:
                 raise ValueError("onnx backend: expected model=PATH (a YOLO .onnx file)")
-            opts = dict(options)
-            opts["model"] = str(opts["model"])
-            for key in ("names", "classes"):
-                v = opts.get(key)
-                if isinstance(v, list):
-                    opts[key] = tuple(v)
-                elif key == "classes" and isinstance(v, str):
-                    opts[key] = tuple(v.split(","))
+            opts = config_options(options, path_keys=("model",))
             config = OnnxYoloConfig(**opts)  # type: ignore[arg-type]
         elif options:
             raise ValueError(f"give either config= or options, not both (got {sorted(options)})")

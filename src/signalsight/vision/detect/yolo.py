@@ -16,7 +16,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +30,7 @@ __all__ = [
     "COCO_NAMES",
     "VEHICLE_CLASSES",
     "LetterboxTransform",
+    "config_options",
     "decode_darknet",
     "decode_yolo_tensor",
     "detect_layout",
@@ -376,3 +377,24 @@ def postprocess(
     return make_detections(
         transform.to_frame(xyxy_input[keep]), confidence[keep], class_id[keep], names
     )
+
+
+def config_options(options: Mapping[str, object], *, path_keys: Sequence[str]) -> dict[str, object]:
+    """Keyword options (from the CLI or JSON) made fit for a frozen YOLO config: ``names`` and
+    ``classes`` lists become tuples, a ``classes`` string ``"car,bus"`` is split, paths become
+    strings.
+
+    >>> config_options({"classes": "car,bus", "model": Path("m.onnx")}, path_keys=("model",))
+    {'classes': ('car', 'bus'), 'model': 'm.onnx'}
+    """
+    opts = dict(options)
+    for key in ("names", "classes"):
+        value = opts.get(key)
+        if isinstance(value, list):
+            opts[key] = tuple(value)
+        elif key == "classes" and isinstance(value, str):
+            opts[key] = tuple(value.split(","))
+    for key in path_keys:
+        if key in opts:
+            opts[key] = str(opts[key])
+    return opts
