@@ -35,16 +35,20 @@ from signalsight.control.controllers import (
     WebsterController,
 )
 from signalsight.control.eventlog import MemoryEventLog, read_events
-from signalsight.control.guard import ConflictMatrix, GuardConfig, LinkMonitor, WatchedController
+from signalsight.control.guard import GuardConfig
 from signalsight.control.health import FrameStatus, HealthConfig, HealthMonitor, LaneFault
+from signalsight.control.junction import ConflictMatrix, Junction
+from signalsight.control.monitor import LinkMonitor
 from signalsight.control.signal import Interval, SignalSequencer, SignalState
 from signalsight.control.timing import TimingRules
+from signalsight.control.watchdog import WatchedController
 from signalsight.traffic.measurements import Measurements
 from signalsight.traffic.webster import WebsterLimits, plan_greens
 
 ROADS = (("n", "s"), ("e", "w"))
 LANES = ("n", "s", "e", "w")
-CROSS = ConflictMatrix.from_pairs([0, 1, 0, 1], [(0, 1), (0, 3), (2, 1), (2, 3)])
+CROSS = ConflictMatrix.from_pairs(4, [(0, 1), (0, 3), (2, 1), (2, 3)])
+JUNCTION = Junction.from_link_stages([0, 1, 0, 1], CROSS, 4.0, 2.0)
 RULES = TimingRules()
 FIXED = (20.0, 20.0)
 GARBAGE = (0, 1, 2, 3.0, 2.5, math.nan, math.inf, -math.inf, -1, 10**9, "7", None, True)
@@ -86,8 +90,12 @@ class LinkHead:
     def __init__(self):
         self.trace: list[tuple[float, str]] = []
 
-    def apply(self, state):
-        self.trace.append((state.since_s, CROSS.state_string(state)))
+    @property
+    def links(self) -> str:
+        return self.trace[-1][1]
+
+    def apply(self, state, links):
+        self.trace.append((state.since_s, links))
 
 
 @dataclass
@@ -126,7 +134,7 @@ def run_junction(
     watched controller and the guarded sequencer, checking every shown state independently."""
     events = MemoryEventLog()
     head = LinkHead()
-    seq = SignalSequencer(head, RULES, GuardConfig(CROSS, fallback_greens_s=FIXED), log=events)
+    seq = SignalSequencer(head, RULES, GuardConfig(JUNCTION, fallback_greens_s=FIXED), log=events)
     ctl = controller if controller is not None else smart()
     if hasattr(ctl, "_log"):
         ctl._log = events
@@ -139,7 +147,7 @@ def run_junction(
     )
     independent = LinkMonitor(CROSS, RULES.amber_s, RULES.all_red_s)
     state = seq.start(0.0)
-    independent.observe(0.0, CROSS.state_string(state))
+    independent.observe(0.0, head.links)
     since = 0.0
     for k in range(1, round(duration_s / dt) + 1):
         t = k * dt
@@ -149,7 +157,7 @@ def run_junction(
             m = Measurements(t, since, script(t))
         since = t
         state = seq.step(t, watched.decide(t, m, state))
-        independent.observe(t, CROSS.state_string(state))
+        independent.observe(t, head.links)
     run = Run(seq, ctl, monitor, independent, head, events)
     tr = seq.transitions
     for a, b in itertools.pairwise(tr):
@@ -291,10 +299,11 @@ def test_case01_no_conflicting_greens_in_sumo_with_random_counts(
 
 
 def sumo_trace_run(network, scenario, controller, duration_s):
+    from signalsight.sim.junction import read_junction
     from signalsight.sim.network import JUNCTION_ID
     from signalsight.sim.runner import RunConfig, run_ring
 
-    conflicts = ConflictMatrix.from_sumo_net(network.net_file, JUNCTION_ID, [0, 1, 0, 1])
+    conflicts = read_junction(network.net_file, JUNCTION_ID).conflicts
     checker = LinkMonitor(conflicts, RULES.amber_s, RULES.all_red_s)
     trace: list[tuple[float, str]] = []
 
@@ -667,7 +676,7 @@ def test_case13_hanging_controller_is_caught_by_the_deadline():
     never stalls the loop by more than its deadline per tick and hands over to the fixed plan."""
     events = MemoryEventLog()
     head = LinkHead()
-    seq = SignalSequencer(head, RULES, GuardConfig(CROSS, fallback_greens_s=FIXED), log=events)
+    seq = SignalSequencer(head, RULES, GuardConfig(JUNCTION, fallback_greens_s=FIXED), log=events)
     watched = WatchedController(Flaky("hang", 20.0, 40.0), seq.guard, deadline_s=0.01)
     state = seq.start(0.0)
     worst = 0.0
@@ -711,7 +720,7 @@ def test_case14_plan_switch_mid_clearance_waits_for_the_phase_boundary():
     first_fixed = next((t, s, g) for t, s, g in dropped.greens if t > t_fix)
     assert first_fixed[2] == pytest.approx(FIXED[first_fixed[1]], abs=0.5)
 
-    seq = SignalSequencer(LinkHead(), RULES, GuardConfig(CROSS, fallback_greens_s=FIXED))
+    seq = SignalSequencer(LinkHead(), RULES, GuardConfig(JUNCTION, fallback_greens_s=FIXED))
     seq.start(0.0)
     guard = seq.guard
     for t, s in [

@@ -13,7 +13,7 @@ ROADS = (("n", "s"), ("e", "w"))
 
 
 class NullHead:
-    def apply(self, state):
+    def apply(self, state, links):
         pass
 
 
@@ -92,8 +92,10 @@ def test_webster_gives_min_green_to_an_empty_road_and_never_starves_it():
 
 
 def test_webster_config_validates():
-    with pytest.raises(ValueError, match="one lane group per phase"):
+    with pytest.raises(ValueError, match="lane group for each of >= 2 stages"):
         WebsterConfig((("n",),), (10.0,))
+    with pytest.raises(ValueError, match="lane group for each of >= 2 stages"):
+        WebsterConfig((("n",), ()), (10.0, 10.0))
     with pytest.raises(ValueError, match="initial greens"):
         WebsterConfig(ROADS, (10.0,))
     with pytest.raises(ValueError, match="maximum flow"):

@@ -3,82 +3,131 @@ import time
 import pytest
 
 from signalsight.control.eventlog import MemoryEventLog
-from signalsight.control.guard import (
-    ConflictMatrix,
-    GuardConfig,
-    LinkMonitor,
-    SignalGuard,
-    WatchedController,
-)
+from signalsight.control.guard import GuardConfig, SignalGuard
+from signalsight.control.junction import ConflictMatrix, Junction, Stage
+from signalsight.control.monitor import LinkMonitor
 from signalsight.control.signal import END_GREEN, HOLD, Decision, Interval, SignalState
 from signalsight.control.timing import TimingRules
+from signalsight.control.watchdog import WatchedController
 from signalsight.traffic.measurements import Measurements
 
 G, A, R = Interval.GREEN, Interval.AMBER, Interval.ALL_RED
 
 # the two-ring junction: links 0, 2 (north-south, stage 0) cross links 1, 3 (east-west, stage 1)
-CROSS = ConflictMatrix.from_pairs([0, 1, 0, 1], [(0, 1), (0, 3), (2, 1), (2, 3)])
+CROSS = ConflictMatrix.from_pairs(4, [(0, 1), (0, 3), (2, 1), (2, 3)])
+CROSS_J = Junction.from_link_stages([0, 1, 0, 1], CROSS, 4.0, 2.0)
 
 
 class RecordingHead:
     def __init__(self):
         self.applied: list[SignalState] = []
+        self.links: list[str] = []
 
-    def apply(self, state):
+    def apply(self, state, links):
         self.applied.append(state)
+        self.links.append(links)
 
 
-def make_guard(conflicts=CROSS, fallback=(10.0, 10.0), release=1, **rules):
+def make_guard(junction=CROSS_J, fallback=(10.0, 10.0), release=1, **rules):
     head = RecordingHead()
     events = MemoryEventLog()
     guard = SignalGuard(
         head,
         TimingRules(**rules),
-        GuardConfig(conflicts, fallback_greens_s=fallback, release_after_cycles=release),
+        GuardConfig(junction, fallback_greens_s=fallback, release_after_cycles=release),
         log=events,
     )
     return guard, head, events
 
 
-# -- conflict matrix -------------------------------------------------------------------------
+# -- conflict matrix and junction ------------------------------------------------------------
 
 
-def test_conflict_matrix_from_pairs_is_symmetric_and_renders_states():
+def test_conflict_matrix_from_pairs_is_symmetric_and_the_junction_renders_states():
     assert CROSS.conflict(1, 0) and CROSS.conflict(3, 2)
     assert not CROSS.conflict(0, 2)
-    assert CROSS.state_string(SignalState(0, G, 0.0)) == "GrGr"
-    assert CROSS.state_string(SignalState(1, A, 0.0)) == "ryry"
-    assert CROSS.state_string(SignalState(1, R, 0.0)) == "rrrr"
+    assert CROSS_J.links(SignalState(0, G, 0.0)) == "GrGr"
+    assert CROSS_J.links(SignalState(1, A, 0.0)) == "ryry"
+    assert CROSS_J.links(SignalState(1, R, 0.0)) == "rrrr"
 
 
 @pytest.mark.parametrize(
-    ("stages", "pairs", "match"),
+    ("n", "pairs", "yields", "match"),
     [
-        pytest.param([0, 1], [(0, 0)], "another link", id="self-conflict"),
-        pytest.param([0, 1], [(0, 5)], "outside", id="unknown-link"),
-        pytest.param([0, 0], [(0, 1)], "both turn green in stage 0", id="same-stage-foes"),
-        pytest.param([], [], "at least one", id="no-links"),
+        pytest.param(2, [(0, 0)], [], "another link", id="self-conflict"),
+        pytest.param(2, [(0, 5)], [], "outside", id="unknown-link"),
+        pytest.param(0, [], [], "at least one", id="no-links"),
+        pytest.param(3, [(0, 1)], [(0, 2)], "not its foes", id="yield-to-a-non-foe"),
     ],
 )
-def test_conflict_matrix_rejects_bad_input(stages, pairs, match):
+def test_conflict_matrix_rejects_bad_input(n, pairs, yields, match):
     with pytest.raises(ValueError, match=match):
-        ConflictMatrix.from_pairs(stages, pairs)
+        ConflictMatrix.from_pairs(n, pairs, yields=yields)
+
+
+# a through movement (link 0), the opposing left turn (link 1, yields to 0), a crossing road (2)
+PERMITTED = ConflictMatrix.from_pairs(3, [(0, 1), (0, 2), (1, 2)], yields=[(1, 0)])
+
+
+@pytest.mark.parametrize(
+    ("stages", "match"),
+    [
+        pytest.param(["Ggr", "rrG"], None, id="permitted-left-beside-its-major"),
+        pytest.param(["GGr", "rrG"], "conflicting links 0 and 1", id="both-protected"),
+        pytest.param(["gGr", "rrG"], "conflicting links 0 and 1", id="the-major-shown-permitted"),
+        pytest.param(["Grr"], "2 to 8", id="one-stage"),
+        pytest.param(["Grr"] * 9, "2 to 8", id="nine-stages"),
+        pytest.param(["Gr", "rrG"], "expected 3 link states", id="short-state"),
+    ],
+)
+def test_junction_validates_its_stages(stages, match):
+    make = lambda: Junction(tuple(Stage(s, 3.0, 0.0) for s in stages), PERMITTED)  # noqa: E731
+    if match is None:
+        assert make().n_stages == len(stages)
+    else:
+        with pytest.raises(ValueError, match=match):
+            make()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        pytest.param({"green": "GxG"}, "expected link states", id="bad-char"),
+        pytest.param({"green": "rrr"}, "no green", id="no-green"),
+        pytest.param({"amber_s": 0.0}, "amber must be > 0", id="no-amber"),
+        pytest.param({"all_red_s": -1.0}, "all-red must be >= 0", id="negative-all-red"),
+    ],
+)
+def test_stage_rejects_bad_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Stage(**{"green": "Grr", "amber_s": 3.0, "all_red_s": 0.0, **kwargs})
+
+
+def test_transitions_keep_links_green_in_both_stages_and_clear_the_rest():
+    # stage 0 GGr -> stage 1 rGG: link 1 stays green, link 0 clears, link 2 waits for the green
+    j = Junction(
+        (Stage("GGr", 3.0, 1.0), Stage("rGG", 3.0, 1.0), Stage("Grr", 3.0, 1.0)),
+        ConflictMatrix.from_pairs(3, [(0, 2)]),
+    )
+    assert j.links(SignalState(0, A, 0.0)) == "yGr"
+    assert j.links(SignalState(0, R, 0.0)) == "rGr"
+    assert j.links(SignalState(0, A, 0.0, next_stage=2)) == "Gyr"
+    assert j.lost_time_s == 12.0
 
 
 @pytest.mark.sumo
-def test_conflict_matrix_from_sumo_net_reads_the_junction_foes(tmp_path):
+def test_read_junction_reads_the_rings_foes_and_program(tmp_path):
+    from signalsight.sim.junction import read_junction
     from signalsight.sim.network import JUNCTION_ID, build_two_ring_network
 
     net = build_two_ring_network(tmp_path)
     # SUMO's link order at J: Lne_J (0, left ring), Rse_J (1), Lse_J (2), Rsw_J (3)
-    m = ConflictMatrix.from_sumo_net(net.net_file, JUNCTION_ID, [0, 1, 0, 1])
-    assert m.foes == CROSS.foes
-    with pytest.raises(ValueError, match="both turn green"):
-        ConflictMatrix.from_sumo_net(net.net_file, JUNCTION_ID, [0, 0, 1, 1])
-    with pytest.raises(ValueError, match=r"expected 0\.\.2"):
-        ConflictMatrix.from_sumo_net(net.net_file, JUNCTION_ID, [0, 1, 0])
-    with pytest.raises(ValueError, match="junction 'nope'"):
-        ConflictMatrix.from_sumo_net(net.net_file, "nope", [0, 1, 0, 1])
+    j = read_junction(net.net_file, JUNCTION_ID)
+    assert j.conflicts.foes == CROSS.foes
+    assert [s.green for s in j.stages] == ["GrGr", "rGrG"]
+    assert j.link_lanes == ("Lne_J_0", "Rse_J_0", "Lse_J_0", "Rsw_J_0")
+    with pytest.raises(ValueError, match="no traffic light 'nope'"):
+        read_junction(net.net_file, "nope")
 
 
 # -- link monitor ----------------------------------------------------------------------------
@@ -116,6 +165,11 @@ def test_conflict_matrix_from_sumo_net_reads_the_junction_foes(tmp_path):
             [(0, "GrGr"), (20, "yryr"), (22, "GrGr")],
             ["ended into 'G'"] * 2,
             id="amber-back-to-green",
+        ),
+        pytest.param(
+            [(0, "GrGr"), (20, "yryr"), (24, "rrrr"), (26, "rGrG"), (40, "rGgG")],
+            ["links 1 and 2 conflict", "links 2 and 3 conflict"],
+            id="permitted-green-without-a-yield",
         ),
         pytest.param([(0, "GrGx")], ["unexpected link state 'x'"], id="bad-char"),
         pytest.param([(0, "GrG")], ["expected 4 link states"], id="short-string"),
@@ -286,7 +340,7 @@ def test_guard_ends_a_green_early_for_the_max_cycle():
         pytest.param({"max_cycle_s": 20.0}, "cannot hold 2 minimum greens", id="cycle-too-short"),
         pytest.param({"fallback": (10.0,)}, "expected 2 fallback greens", id="fallback-length"),
         pytest.param(
-            {"conflicts": ConflictMatrix.stages_only(3)}, "names 3 stages", id="too-many-stages"
+            {"junction": CROSS_J.with_clearances(3.0, 2.0)}, "below the rules", id="short-amber"
         ),
     ],
 )
@@ -371,3 +425,54 @@ def test_watched_controller_deadline_catches_a_hang_without_stalling():
     w.close()
     with pytest.raises(ValueError, match="deadline"):
         WatchedController(Scripted([]), guard, deadline_s=0.0)
+
+
+# -- N stages, chosen next stage, no all-red ----------------------------------------------------
+
+THREE = Junction(
+    (Stage("Grr", 3.0, 0.0), Stage("rGr", 3.0, 0.0), Stage("rrG", 3.0, 0.0)),
+    ConflictMatrix.all_conflicting(3),
+)
+
+
+def test_guard_lets_a_controller_choose_the_next_stage_and_skips_a_zero_all_red():
+    guard, head, _ = make_guard(THREE, fallback=(10.0, 10.0, 10.0), amber_s=3.0, all_red_s=0.0)
+    guard.start(0.0)
+    assert guard.step(10.0, SignalState(0, A, 10.0, next_stage=2)) == SignalState(0, A, 10.0, 2)
+    assert head.links[-1] == "yrr"
+    # no all-red: the amber ends straight into the chosen stage's green
+    assert guard.step(13.0, SignalState(2, G, 13.0)) == SignalState(2, G, 13.0)
+    assert head.links[-1] == "rrG"
+    assert guard.violations == 0 and guard.monitor.problems == []
+
+
+@pytest.mark.parametrize(
+    ("asked", "match"),
+    [
+        pytest.param(SignalState(1, G, 13.0), "followed by stage 2", id="not-the-announced-stage"),
+        pytest.param(SignalState(0, G, 13.0), "followed by stage 2", id="back-to-itself"),
+    ],
+)
+def test_guard_holds_the_announced_next_stage(asked, match):
+    guard, _, _ = make_guard(THREE, fallback=(10.0, 10.0, 10.0), amber_s=3.0, all_red_s=0.0)
+    guard.start(0.0)
+    guard.step(10.0, SignalState(0, A, 10.0, next_stage=2))
+    guard.step(13.0, asked)
+    assert guard.violations == 1 and match in guard.refusals[0].reason
+
+
+def test_guard_observes_another_logic_and_takes_over_safely():
+    guard, head, _ = make_guard()
+    assert guard.observe(0.0, "GrGr") == []
+    assert guard.observe(20.0, "yryr") == []
+    problems = guard.observe(22.0, "rGrG")  # amber 2 s, no all-red: the other logic is unsafe
+    assert problems and guard.violations == len(problems)
+    state = guard.take_over(22.0, problems[0].reason)
+    assert head.links[-1] == "ryry" and state.interval is A and guard.in_fallback
+    t = 22.0
+    while t < 40.0:
+        t += 0.5
+        guard.step(t, guard.state)
+    # the take-over cleared with the rules' amber and all-red, then ran the fallback plan
+    assert head.links[:3] == ["ryry", "rrrr", "GrGr"]
+    assert guard.violations == len(problems)

@@ -8,7 +8,7 @@ class RecordingHead:
     def __init__(self):
         self.applied: list[SignalState] = []
 
-    def apply(self, state):
+    def apply(self, state, links):
         self.applied.append(state)
 
 

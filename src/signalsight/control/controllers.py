@@ -1,20 +1,22 @@
 """Controllers: fixed-time and the paper's smart (Webster) controller, behind one interface.
 
 ``Controller.decide(t_s, measurements, state) -> Decision`` is called at every control tick; a
-controller only says whether the current green ends now. Clearance timing and green bounds belong to
-the :class:`~signalsight.control.signal.SignalSequencer`.
+controller only says whether the current green ends now (and, optionally, which stage follows).
+Clearance timing and green bounds belong to the
+:class:`~signalsight.control.signal.SignalSequencer`. Every controller here works on any number of
+stages.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 from signalsight.control.eventlog import NULL_LOG, EventLog
 from signalsight.control.health import CheckedMeasurements
-from signalsight.control.signal import END_GREEN, HOLD, Decision, Interval, SignalState
+from signalsight.control.state import END_GREEN, HOLD, Decision, Interval, SignalState
 from signalsight.control.timing import TimingRules
 from signalsight.traffic.flow import LaneWindow, WindowFlow
 from signalsight.traffic.measurements import Measurements
@@ -23,6 +25,8 @@ from signalsight.traffic.webster import CYCLE_FORMULAS, WebsterPlan, flow_ratio,
 __all__ = [
     "Controller",
     "FixedTimeController",
+    "MaxPressureConfig",
+    "MaxPressureController",
     "PlanRecord",
     "WebsterConfig",
     "WebsterController",
@@ -83,12 +87,17 @@ class WebsterConfig:
     """Settings of the smart controller.
 
     Attributes:
-        roads: approach lane ids of each road, in phase order.
+        roads: the lanes whose flow each stage serves, in stage order (the paper: each road's two
+            approach lanes; any junction: :meth:`Junction.critical_lanes`).
         initial_greens_s: greens used until every road has one complete flow window (the paper
             starts from the fixed-time greens).
         qmax_veh_h: maximum (saturation) flow of one lane, the denominator of every flow ratio.
         formula: ``"paper"`` (eq. 7, the default, as the paper's adaptive text) or ``"webster"``.
-        rules: clearance and green bounds; their lost time feeds the cycle formula.
+        rules: green and cycle bounds.
+        lost_time_s: lost time per cycle in the cycle formula; ``None`` takes the rules' (the
+            paper's 12 s); any junction: the sum of its stages' clearances.
+        lane_shares: per lane, the share of its flow a stage gets when several stages serve it
+            (default 1).
         fallback_greens_s: the fixed plan used while a road has no healthy lane (default: the
             initial greens).
         resume_after_windows: healthy flow windows in a row (and a fresh one of every road)
@@ -102,11 +111,13 @@ class WebsterConfig:
     rules: TimingRules = field(default_factory=TimingRules)
     fallback_greens_s: tuple[float, ...] | None = None
     resume_after_windows: int = 4
+    lost_time_s: float | None = None
+    lane_shares: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if len(self.roads) != self.rules.n_phases:
+        if len(self.roads) < 2 or any(not lanes for lanes in self.roads):
             raise ValueError(
-                f"expected one lane group per phase ({self.rules.n_phases}), got {len(self.roads)}"
+                f"expected a non-empty lane group for each of >= 2 stages, got {self.roads}"
             )
         if len(self.initial_greens_s) != len(self.roads):
             raise ValueError(
@@ -125,6 +136,10 @@ class WebsterConfig:
     @property
     def fixed_plan_s(self) -> tuple[float, ...]:
         return self.fallback_greens_s or self.initial_greens_s
+
+    @property
+    def cycle_lost_time_s(self) -> float:
+        return self.rules.lost_time_s if self.lost_time_s is None else self.lost_time_s
 
 
 @dataclass(frozen=True)
@@ -249,7 +264,10 @@ class WebsterController:
         note = ""
         if healthy:
             flows = window.flows_veh_s()
-            self._flows_veh_h[road] = max(flows[lane] for lane in healthy) * 3600.0
+            shares = self.config.lane_shares
+            self._flows_veh_h[road] = (
+                max(flows[lane] * shares.get(lane, 1.0) for lane in healthy) * 3600.0
+            )
             self._good_windows += 1
         else:
             note = "no lane healthy through the window: its flow is unknown"
@@ -270,7 +288,7 @@ class WebsterController:
                 ]
                 plan = plan_greens(
                     ratios,
-                    self.config.rules.lost_time_s,
+                    self.config.cycle_lost_time_s,
                     formula=self.config.formula,
                     limits=self.config.rules.webster_limits(),
                 )
@@ -292,3 +310,76 @@ class WebsterController:
         )
         self.history.append(record)
         self._log.write("plan", t_s, **record.to_dict_without_time())
+
+
+@dataclass(frozen=True)
+class MaxPressureConfig:
+    """Settings of the max-pressure controller.
+
+    Attributes:
+        movements: per stage, the ``(incoming lane, outgoing lane)`` pairs of its green links.
+        hold_s: the shortest green before the controller looks for a stage of higher pressure
+            (the sequencer's minimum green applies too).
+    """
+
+    movements: tuple[tuple[tuple[str, str], ...], ...]
+    hold_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if len(self.movements) < 2 or any(not m for m in self.movements):
+            raise ValueError(
+                f"max-pressure needs the lanes of each of >= 2 stages, got {self.movements}"
+            )
+        if not self.hold_s >= 0:
+            raise ValueError(f"hold_s must be >= 0 s, got {self.hold_s}")
+
+
+def stage_pressure(movements: Sequence[tuple[str, str]], queue_veh: Mapping[str, int]) -> float:
+    """Varaiya's pressure of a stage, per incoming lane: its queue minus the mean queue of the
+    exit lanes its green links feed (Varaiya 2013, "Max pressure control of a network of
+    signalized intersections", Transp. Res. C 36, eq. 4, with lanes for movements).
+
+    >>> stage_pressure([("a", "x"), ("a", "y"), ("b", "x")], {"a": 6, "b": 2, "x": 2, "y": 0})
+    4.0
+    """
+    outs: dict[str, list[str]] = {}
+    for lane_in, lane_out in movements:
+        outs.setdefault(lane_in, []).append(lane_out)
+    total = 0.0
+    for lane_in, exits in outs.items():
+        down = sum(queue_veh.get(o, 0) for o in exits) / len(exits)
+        total += queue_veh.get(lane_in, 0) - down
+    return total
+
+
+class MaxPressureController:
+    """Max-pressure control (Varaiya 2013): after ``hold_s`` of green, switch to the stage of the
+    highest pressure when it beats the current one; while the current one leads, hold it (the
+    sequencer ends it at the maximum green, then serves the stage of highest pressure among the
+    others). Queues come from ``Measurements.queue_veh``: vehicles in view of each approach and
+    exit lane — the camera's view (80 m) on both sensors.
+    """
+
+    name = "max-pressure"
+
+    def __init__(self, config: MaxPressureConfig) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        self.switches = 0
+
+    def decide(self, t_s: float, measurements: Measurements, state: SignalState) -> Decision:
+        if state.interval is not Interval.GREEN:
+            return HOLD
+        q = measurements.queue_veh
+        pressure = [stage_pressure(m, q) for m in self.config.movements]
+        others = [k for k in range(len(pressure)) if k != state.stage]
+        # ties go to the stage that comes first after the current one in program order
+        n = len(pressure)
+        others.sort(key=lambda k: (-pressure[k], (k - state.stage) % n))
+        best = others[0]
+        if state.elapsed_s(t_s) >= self.config.hold_s and pressure[best] > pressure[state.stage]:
+            self.switches += 1
+            return Decision(True, best)
+        return Decision(False, best)

@@ -1,19 +1,17 @@
 """The signal guard: a software conflict monitor, the only path to the signal head.
 
-Real cabinets carry a conflict monitor (NEMA TS-2 MMU, ATC CMU) that trips to flash on conflicting
-greens or a short yellow. The guard does the same in software, before anything is shown:
-
-* it knows the **conflict matrix** — which signal links (one character of SUMO's state string each)
-  may not be green together — read from SUMO's junction foes (:meth:`ConflictMatrix.from_sumo_net`)
-  or given (:meth:`ConflictMatrix.from_pairs`);
-* it knows the **timing rules** (:class:`~signalsight.control.timing.TimingRules`: amber, all-red,
-  min and max green, max cycle) and the state in force with its start time (monotonic sim time);
-* every requested state change is checked; one that would break a rule is **refused** and replaced
+* It knows the **junction** (:class:`~signalsight.control.junction.Junction`: stages, their
+  clearances, the conflict matrix), the **timing rules** (the shortest amber and all-red a link
+  may show, min and max green, max cycle) and the state in force with its start time.
+* Every requested state change is checked; one that would break a rule is **refused** and replaced
   by the safe sequence — the clearance in progress is finished, then a fixed fallback plan runs —
-  and the refusal is counted and logged with its reason;
-* every per-link state string it emits is checked by a :class:`LinkMonitor`: no two conflicting
-  links green, every green → red through amber ≥ ``amber_s`` and then all-red ≥ ``all_red_s``
-  before a conflicting green.
+  and the refusal is counted and logged with its reason.
+* Every per-link state string it emits is checked by a
+  :class:`~signalsight.control.monitor.LinkMonitor` and handed to the head together with the
+  state, so the head shows exactly the string that was checked.
+* Where another logic drives the lights (SUMO's own actuated program), :meth:`SignalGuard.observe`
+  checks every string it shows, and :meth:`SignalGuard.take_over` clears the junction and runs the
+  fallback plan on the first problem.
 
 The :class:`~signalsight.control.signal.SignalSequencer` builds its guard and sends every state
 through it; nothing else holds the head.
@@ -21,255 +19,22 @@ through it; nothing else holds the head.
 
 from __future__ import annotations
 
-import concurrent.futures
-import itertools
 import logging
 import math
-from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from signalsight.control.eventlog import NULL_LOG, EventLog
-from signalsight.control.signal import HOLD, Decision, Interval, SignalHead, SignalState
+from signalsight.control.junction import GREEN_CHARS, Junction
+from signalsight.control.monitor import LinkMonitor, LinkProblem
+from signalsight.control.state import Interval, SignalHead, SignalState
 from signalsight.control.timing import TimingRules
-from signalsight.traffic.measurements import Measurements
 
-__all__ = [
-    "ConflictMatrix",
-    "GuardConfig",
-    "LinkMonitor",
-    "Refusal",
-    "SignalGuard",
-    "WatchedController",
-]
+__all__ = ["GuardConfig", "Refusal", "SignalGuard"]
 
 log = logging.getLogger(__name__)
 
 _EPS = 1e-6  # seconds: times are sums of float ticks; a rule is met within a microsecond
-_GREEN = frozenset("Gg")
-_LINK_CHARS = frozenset("Ggyr")
-
-
-@dataclass(frozen=True)
-class ConflictMatrix:
-    """Which signal links conflict, and which stage (phase) shows each link green.
-
-    Attributes:
-        link_stages: stage index of each link, in the order of the head's state string.
-        foes: per link, the indices of the links it conflicts with (symmetric).
-    """
-
-    link_stages: tuple[int, ...]
-    foes: tuple[frozenset[int], ...]
-
-    def __post_init__(self) -> None:
-        n = len(self.link_stages)
-        if n == 0:
-            raise ValueError("a conflict matrix needs at least one signal link, got none")
-        if len(self.foes) != n:
-            raise ValueError(f"expected foes for each of {n} links, got {len(self.foes)}")
-        for i, foes in enumerate(self.foes):
-            for j in foes:
-                if not 0 <= j < n or j == i:
-                    raise ValueError(f"link {i} has foe {j}, expected another link in 0..{n - 1}")
-                if i not in self.foes[j]:
-                    raise ValueError(f"conflicts must be symmetric: {i} conflicts {j} but not back")
-                if self.link_stages[i] == self.link_stages[j]:
-                    raise ValueError(
-                        f"links {i} and {j} conflict but both turn green in stage "
-                        f"{self.link_stages[i]}: the phase plan itself shows conflicting greens"
-                    )
-
-    @property
-    def n_links(self) -> int:
-        return len(self.link_stages)
-
-    @property
-    def n_stages(self) -> int:
-        return max(self.link_stages) + 1
-
-    def conflict(self, i: int, j: int) -> bool:
-        return j in self.foes[i]
-
-    def state_string(self, state: SignalState) -> str:
-        """The per-link characters for ``state``: ``G`` green, ``y`` amber, ``r`` red."""
-        chars = []
-        for stage in self.link_stages:
-            if stage != state.stage or state.interval is Interval.ALL_RED:
-                chars.append("r")
-            else:
-                chars.append("G" if state.interval is Interval.GREEN else "y")
-        return "".join(chars)
-
-    @classmethod
-    def from_pairs(
-        cls, link_stages: Sequence[int], pairs: Iterable[tuple[int, int]]
-    ) -> ConflictMatrix:
-        """A matrix from explicit conflicting pairs ``(i, j)`` (order does not matter).
-
-        >>> m = ConflictMatrix.from_pairs([0, 1, 0, 1], [(0, 1), (0, 3), (2, 1), (2, 3)])
-        >>> m.conflict(1, 0), m.conflict(0, 2)
-        (True, False)
-        """
-        n = len(link_stages)
-        foes: list[set[int]] = [set() for _ in range(n)]
-        for i, j in pairs:
-            if not (0 <= i < n and 0 <= j < n):
-                raise ValueError(f"conflict pair ({i}, {j}) names a link outside 0..{n - 1}")
-            foes[i].add(j)
-            foes[j].add(i)
-        return cls(tuple(int(s) for s in link_stages), tuple(frozenset(f) for f in foes))
-
-    @classmethod
-    def stages_only(cls, n_stages: int) -> ConflictMatrix:
-        """One link per stage, every stage conflicting with every other: the strictest matrix,
-        used when the junction's links are not known."""
-        pairs = itertools.combinations(range(n_stages), 2)
-        return cls.from_pairs(list(range(n_stages)), pairs)
-
-    @classmethod
-    def from_sumo_net(
-        cls, net_file: str | Path, tls_id: str, link_stages: Sequence[int]
-    ) -> ConflictMatrix:
-        """Conflicts of traffic light ``tls_id`` read from a SUMO ``.net.xml``.
-
-        Two links conflict when any of their connections are foes in the junction's ``<request
-        foes=...>`` rows (SUMO's own conflict data, the same it uses for right of way).
-
-        Args:
-            link_stages: stage of each controlled link, in SUMO's link index order.
-        """
-        import sumolib
-
-        net = sumolib.net.readNet(str(net_file), withInternal=True)
-        if not net.hasNode(tls_id):
-            raise ValueError(f"expected a junction {tls_id!r} in {net_file}, found none")
-        node = net.getNode(tls_id)
-        # tl link index -> junction link indices of its connections
-        junction_links: dict[int, list[int]] = {}
-        for conn in node.getConnections():
-            if conn.getTLSID() != tls_id or conn.getTLLinkIndex() < 0:
-                continue
-            junction_links.setdefault(conn.getTLLinkIndex(), []).append(node.getLinkIndex(conn))
-        n = len(link_stages)
-        if sorted(junction_links) != list(range(n)):
-            raise ValueError(
-                f"traffic light {tls_id!r} controls links {sorted(junction_links)}, expected "
-                f"0..{n - 1} (one stage given per link)"
-            )
-        pairs = [
-            (i, j)
-            for i, j in itertools.combinations(range(n), 2)
-            if any(node.areFoes(a, b) for a in junction_links[i] for b in junction_links[j])
-        ]
-        return cls.from_pairs(link_stages, pairs)
-
-
-@dataclass(frozen=True)
-class LinkProblem:
-    t_s: float
-    link: int
-    reason: str
-
-
-class LinkMonitor:
-    """Checks a sequence of per-link state strings (SUMO's ``rRyYgG`` characters).
-
-    Rules checked at every change, for each link:
-
-    1. no two conflicting links green (``G``/``g``) at once;
-    2. green ends only into amber (``y``), amber lasts ≥ ``amber_s`` and ends into red;
-    3. a link turns green only once every conflicting link has been red ≥ ``all_red_s``.
-
-    Args:
-        conflicts: the conflict matrix (its ``link_stages`` are not used here).
-        amber_s: shortest amber.
-        all_red_s: shortest red of a foe before a conflicting green.
-    """
-
-    def __init__(self, conflicts: ConflictMatrix, amber_s: float, all_red_s: float) -> None:
-        self.conflicts = conflicts
-        self.amber_s = amber_s
-        self.all_red_s = all_red_s
-        self.reset()
-
-    def reset(self) -> None:
-        self._links: str | None = None
-        self._since: list[float] = [-math.inf] * self.conflicts.n_links
-        self._t_s = -math.inf
-        self.problems: list[LinkProblem] = []
-        self.n_checked = 0
-
-    def check(self, t_s: float, links: str) -> list[LinkProblem]:
-        """Problems of showing ``links`` from ``t_s`` on (nothing is recorded)."""
-        m = self.conflicts
-        if len(links) != m.n_links:
-            return [LinkProblem(t_s, -1, f"expected {m.n_links} link states, got {links!r}")]
-        bad = [i for i, c in enumerate(links) if c not in _LINK_CHARS]
-        if bad:
-            return [LinkProblem(t_s, i, f"unexpected link state {links[i]!r}") for i in bad]
-        if t_s < self._t_s:
-            return [LinkProblem(t_s, -1, f"time went back from {self._t_s} s to {t_s} s")]
-        problems: list[LinkProblem] = []
-        old = self._links
-        for i, c in enumerate(links):
-            if c in _GREEN:
-                for j in m.foes[i]:
-                    if links[j] in _GREEN and i < j:
-                        problems.append(
-                            LinkProblem(t_s, i, f"links {i} and {j} conflict, both green")
-                        )
-            if old is None or old[i] == c:
-                continue
-            held = t_s - self._since[i]
-            if old[i] in _GREEN and c != "y" and c not in _GREEN:
-                problems.append(LinkProblem(t_s, i, f"link {i} went {old[i]!r} -> {c!r}, no amber"))
-            if old[i] == "y":
-                if c != "r":
-                    problems.append(
-                        LinkProblem(t_s, i, f"link {i} amber ended into {c!r}, not red")
-                    )
-                elif held < self.amber_s - _EPS:
-                    problems.append(
-                        LinkProblem(
-                            t_s, i, f"link {i} amber lasted {held:.3f} s < {self.amber_s} s"
-                        )
-                    )
-            if c in _GREEN and old[i] not in _GREEN:
-                for j in m.foes[i]:
-                    if links[j] == "y" or (old[j] == "y" and links[j] != "r"):
-                        problems.append(LinkProblem(t_s, i, f"link {i} green while foe {j} amber"))
-                    elif links[j] == "r" and old[j] == "r":
-                        red = t_s - self._since[j]
-                        if red < self.all_red_s - _EPS:
-                            problems.append(
-                                LinkProblem(
-                                    t_s,
-                                    i,
-                                    f"link {i} green {red:.3f} s after foe {j} turned red, "
-                                    f"all-red must last >= {self.all_red_s} s",
-                                )
-                            )
-                    elif links[j] == "r" and old[j] != "r" and self.all_red_s > 0:
-                        problems.append(
-                            LinkProblem(t_s, i, f"link {i} green as foe {j} turns red: no all-red")
-                        )
-        return problems
-
-    def observe(self, t_s: float, links: str) -> list[LinkProblem]:
-        """Check ``links`` shown from ``t_s`` on and record it; returns (and keeps) the problems."""
-        self.n_checked += 1
-        problems = self.check(t_s, links)
-        self.problems.extend(problems)
-        if self._links is None or links != self._links:
-            old = self._links
-            for i, c in enumerate(links):
-                if old is None or old[i] != c:
-                    self._since[i] = t_s if old is not None else -math.inf
-            self._links = links
-        self._t_s = max(self._t_s, t_s)
-        return problems
 
 
 @dataclass(frozen=True)
@@ -277,16 +42,17 @@ class GuardConfig:
     """What the guard needs besides the timing rules.
 
     Attributes:
-        conflicts: the junction's conflict matrix; ``None`` means one link per stage, all stages
-            in conflict (:meth:`ConflictMatrix.stages_only`).
-        fallback_greens_s: the fixed plan run after a refusal; ``None`` gives every stage the
-            midpoint of min and max green.
+        junction: the junction's stages and conflict matrix; ``None`` means one link per stage,
+            every stage in conflict with every other (:meth:`Junction.stages_only`), with the
+            rules' clearances.
+        fallback_greens_s: the fixed plan run after a refusal, one green per stage; ``None``
+            gives every stage the midpoint of min and max green.
         release_after_cycles: complete fallback cycles without a new fault after which the
             requester gets control back at a green start; ``None`` latches the fallback until
             :meth:`SignalGuard.reset` (a hardware monitor's behaviour).
     """
 
-    conflicts: ConflictMatrix | None = None
+    junction: Junction | None = None
     fallback_greens_s: tuple[float, ...] | None = None
     release_after_cycles: int | None = 1
 
@@ -322,7 +88,8 @@ class Refusal:
 def _describe(state: SignalState | None) -> str:
     if state is None:
         return "none"
-    return f"{state.interval.value}({state.stage}) since {state.since_s:.3f} s"
+    to = "" if state.next_stage is None else f" -> {state.next_stage}"
+    return f"{state.interval.value}({state.stage}{to}) since {state.since_s:.3f} s"
 
 
 class SignalGuard:
@@ -334,8 +101,8 @@ class SignalGuard:
 
     Args:
         head: the signal head; nothing else should hold it.
-        rules: amber, all-red, green and cycle bounds.
-        config: conflict matrix, fallback plan, release policy.
+        rules: the shortest amber and all-red any link may show, green and cycle bounds.
+        config: junction, fallback plan, release policy.
         log: event log for refusals and fallback changes.
     """
 
@@ -348,17 +115,21 @@ class SignalGuard:
         log: EventLog = NULL_LOG,
     ) -> None:
         cfg = config or GuardConfig()
-        n = rules.n_phases
-        conflicts = cfg.conflicts or ConflictMatrix.stages_only(n)
-        if conflicts.n_stages > n:
-            raise ValueError(
-                f"conflict matrix names {conflicts.n_stages} stages, the rules have {n} phases"
-            )
-        needed = n * rules.min_green_s + rules.lost_time_s
+        junction = cfg.junction or Junction.stages_only(
+            rules.n_phases, rules.amber_s, rules.all_red_s
+        )
+        for k, s in enumerate(junction.stages):
+            if s.amber_s < rules.amber_s - _EPS or s.all_red_s < rules.all_red_s - _EPS:
+                raise ValueError(
+                    f"stage {k} clears with {s.amber_s} s amber and {s.all_red_s} s all-red, "
+                    f"below the rules' {rules.amber_s} s and {rules.all_red_s} s"
+                )
+        n = junction.n_stages
+        needed = n * rules.min_green_s + junction.lost_time_s
         if needed > rules.max_cycle_s + _EPS:
             raise ValueError(
                 f"max cycle {rules.max_cycle_s} s cannot hold {n} minimum greens of "
-                f"{rules.min_green_s} s plus lost time {rules.lost_time_s} s (= {needed} s)"
+                f"{rules.min_green_s} s plus lost time {junction.lost_time_s} s (= {needed} s)"
             )
         fallback = cfg.fallback_greens_s or tuple(
             (rules.min_green_s + rules.max_green_s) / 2 for _ in range(n)
@@ -371,17 +142,19 @@ class SignalGuard:
         self._head = head
         self._rules = rules
         self._config = cfg
-        self._conflicts = conflicts
+        self._junction = junction
         self._log = log
-        self.monitor = LinkMonitor(conflicts, rules.amber_s, rules.all_red_s)
+        self.monitor = LinkMonitor(junction.conflicts, rules.amber_s, rules.all_red_s)
         self.reset()
 
     def reset(self) -> None:
         self._state: SignalState | None = None
         self._cycle_start_s = 0.0
+        self._last_green_stage: int | None = None
         self._fallback = False
         self._fallback_greens_served = 0
         self._fallback_reasons: set[str] = set()
+        self._override: tuple[SignalState, str] | None = None
         self.refusals: list[Refusal] = []
         self.faults: list[Refusal] = []
         self.fallback_entries = 0
@@ -394,8 +167,8 @@ class SignalGuard:
         return self._rules
 
     @property
-    def conflicts(self) -> ConflictMatrix:
-        return self._conflicts
+    def junction(self) -> Junction:
+        return self._junction
 
     @property
     def state(self) -> SignalState:
@@ -412,29 +185,36 @@ class SignalGuard:
     def in_fallback(self) -> bool:
         return self._fallback
 
+    def clearance_s(self, state: SignalState) -> tuple[float, float]:
+        """Amber and all-red after ``state``'s stage."""
+        s = self._junction.stages[state.stage]
+        return s.amber_s, s.all_red_s
+
     def green_deadline_s(self, state: SignalState) -> float:
         """Latest end of ``state``'s green: its max green, or earlier where the max cycle needs
         the time for the remaining stages' minimum greens and clearances — never before its
         minimum green."""
         r = self._rules
-        n = r.n_phases
-        clearance = r.amber_s + r.all_red_s
-        later = n - 1 - state.stage
-        cycle_end = self._cycle_start_s + r.max_cycle_s - later * r.min_green_s
-        cycle_end -= (later + 1) * clearance
+        stages = self._junction.stages
+        later = range(state.stage + 1, len(stages))
+        cycle_end = self._cycle_start_s + r.max_cycle_s - len(later) * r.min_green_s
+        cycle_end -= sum(stages[k].clearance_s for k in (state.stage, *later))
         latest = min(state.since_s + r.max_green_s, cycle_end)
         return max(latest, state.since_s + r.min_green_s)
 
     # -- driving -------------------------------------------------------------------------------
     def start(self, t_s: float, stage: int = 0) -> SignalState:
-        if not 0 <= stage < self._rules.n_phases:
-            raise ValueError(f"stage must be in 0..{self._rules.n_phases - 1}, got {stage}")
+        n = self._junction.n_stages
+        if isinstance(stage, bool) or not isinstance(stage, int) or not 0 <= stage < n:
+            raise ValueError(f"stage must be in 0..{n - 1}, got {stage}")
         self.reset()
         state = SignalState(stage, Interval.GREEN, t_s)
         r = self._rules
         # a run that starts mid-cycle counts the earlier stages as if they had their minimums
-        self._cycle_start_s = t_s - stage * (r.min_green_s + r.amber_s + r.all_red_s)
-        links = self._conflicts.state_string(state)
+        self._cycle_start_s = t_s - sum(
+            r.min_green_s + self._junction.stages[k].clearance_s for k in range(stage)
+        )
+        links = self._junction.links(state)
         problems = self.monitor.check(t_s, links)
         if problems:
             raise RuntimeError(f"the first state is unsafe: {problems[0].reason}")
@@ -477,44 +257,95 @@ class SignalGuard:
                 self._refuse(t_s, cur, requested, reason)
                 nxt = self._safe_next(t_s)
         if nxt != cur:
-            links = self._conflicts.state_string(nxt)
+            links = self._links_of(nxt)
             problems = self.monitor.check(t_s, links)
             if problems:
-                # cannot happen with a valid matrix and the checks above: show all red
+                # cannot happen with a valid junction and the checks above: show all red
                 self._refuse(t_s, cur, nxt, "; ".join(p.reason for p in problems))
-                nxt = SignalState(cur.stage, Interval.ALL_RED, t_s)
-                links = self._conflicts.state_string(nxt)
+                nxt = SignalState(cur.stage, Interval.ALL_RED, t_s, cur.next_stage)
+                links = self._all_red_from(self.monitor.links or "")
             self._show(t_s, nxt, links)
         return self.state
 
+    # -- another logic at the lights -----------------------------------------------------------
+    def observe(self, t_s: float, links: str) -> list[LinkProblem]:
+        """Check a state string another logic (SUMO's own program) shows from ``t_s`` on.
+
+        Each problem is a refusal (counted in :attr:`violations`); the caller should then hand the
+        lights to :meth:`take_over`."""
+        if links == self.last_links:
+            return []
+        problems = self.monitor.observe(t_s, links)
+        self.last_links = links
+        for p in problems:
+            record = Refusal(t_s, "external program", links, p.reason)
+            self.refusals.append(record)
+            self._log.write("refusal", t_s, **record.fields())
+            log.warning("guard: the external program showed %s at %.1f s: %s", links, t_s, p.reason)
+        return problems
+
+    def take_over(self, t_s: float, reason: str) -> SignalState:
+        """Take the lights from another logic: every green link goes amber for the rules' amber,
+        then all-red, then the fallback plan runs (from the stage after the one that was green)."""
+        shown = self.monitor.links or ""
+        greens = {i for i, c in enumerate(shown) if c in GREEN_CHARS}
+        overlap = [len(greens & s.green_links) for s in self._junction.stages]
+        stage = overlap.index(max(overlap))
+        self._enter_fallback(t_s, reason)
+        if greens:
+            state = SignalState(stage, Interval.AMBER, t_s)
+            links = "".join("y" if c in GREEN_CHARS else "r" for c in shown)
+        else:
+            state = SignalState(stage, Interval.ALL_RED, t_s)
+            links = self._all_red_from(shown)
+        self._override = (state, links)
+        self._show(t_s, state, links)
+        return state
+
     # -- internals -----------------------------------------------------------------------------
+    def _all_red_from(self, shown: str) -> str:
+        return "r" * (len(shown) or self._junction.n_links)
+
     def _check(self, t_s: float, cur: SignalState, req: SignalState) -> str | None:
         r = self._rules
-        n = r.n_phases
+        n = self._junction.n_stages
         if abs(req.since_s - t_s) > _EPS:
             return f"a new state must start now ({t_s} s), requested start {req.since_s} s"
         elapsed = t_s - cur.since_s
+        amber_s, all_red_s = self.clearance_s(cur)
+        target = cur.target(n)
         if cur.interval is Interval.GREEN:
             if req.interval is not Interval.AMBER or req.stage != cur.stage:
                 return f"green of stage {cur.stage} may only be followed by its amber"
+            to = req.target(n)
+            if not 0 <= to < n or to == cur.stage:
+                return f"green of stage {cur.stage} cannot clear towards stage {to}"
             if elapsed < r.min_green_s - _EPS:
                 return (
                     f"green of stage {cur.stage} ended after {elapsed:.3f} s "
                     f"< min {r.min_green_s} s"
                 )
         elif cur.interval is Interval.AMBER:
-            if req.interval is not Interval.ALL_RED or req.stage != cur.stage:
+            straight_to_green = all_red_s <= _EPS and req.interval is Interval.GREEN
+            if straight_to_green:
+                if req.stage != target:
+                    return f"amber of stage {cur.stage} may only be followed by stage {target}"
+            elif (
+                req.interval is not Interval.ALL_RED
+                or req.stage != cur.stage
+                or req.target(n) != target
+            ):
                 return f"amber of stage {cur.stage} may only be followed by all-red"
-            if elapsed < r.amber_s - _EPS:
-                return f"amber of stage {cur.stage} cut at {elapsed:.3f} s < {r.amber_s} s"
+            if elapsed < amber_s - _EPS:
+                return f"amber of stage {cur.stage} cut at {elapsed:.3f} s < {amber_s} s"
         else:
-            if req.interval is not Interval.GREEN or req.stage != (cur.stage + 1) % n:
+            if req.interval is not Interval.GREEN or req.stage != target:
                 return (
                     f"all-red after stage {cur.stage} may only be followed by stage "
-                    f"{(cur.stage + 1) % n}'s green"
+                    f"{target}'s green"
                 )
-            if elapsed < r.all_red_s - _EPS:
-                return f"all-red after stage {cur.stage} cut at {elapsed:.3f} s < {r.all_red_s} s"
+            if elapsed < all_red_s - _EPS:
+                return f"all-red after stage {cur.stage} cut at {elapsed:.3f} s < {all_red_s} s"
         return None
 
     def _refuse(self, t_s: float, cur: SignalState, req: SignalState, reason: str) -> None:
@@ -537,7 +368,12 @@ class SignalGuard:
         (never under min green, never past its deadline), then amber, all-red, next green."""
         cur = self.state
         r = self._rules
+        n = self._junction.n_stages
         elapsed = t_s - cur.since_s
+        amber_s, all_red_s = self.clearance_s(cur)
+        taken_over = self._override is not None and self._override[0] == cur
+        if taken_over:  # clearing another logic's state: the rules' amber, then always all-red
+            amber_s = r.amber_s
         if cur.interval is Interval.GREEN:
             target = self._fallback_greens[cur.stage]
             due = elapsed >= target - _EPS or t_s >= self.green_deadline_s(cur) - _EPS
@@ -545,25 +381,44 @@ class SignalGuard:
                 return SignalState(cur.stage, Interval.AMBER, t_s)
             return cur
         if cur.interval is Interval.AMBER:
-            return (
-                SignalState(cur.stage, Interval.ALL_RED, t_s)
-                if elapsed >= r.amber_s - _EPS
-                else cur
-            )
-        if elapsed >= r.all_red_s - _EPS:
-            return SignalState((cur.stage + 1) % r.n_phases, Interval.GREEN, t_s)
+            if elapsed < amber_s - _EPS:
+                return cur
+            if all_red_s <= _EPS and not taken_over:
+                return SignalState(cur.target(n), Interval.GREEN, t_s)
+            return SignalState(cur.stage, Interval.ALL_RED, t_s, cur.next_stage)
+        if elapsed >= all_red_s - _EPS:
+            return SignalState(cur.target(n), Interval.GREEN, t_s)
         return cur
 
+    def _links_of(self, state: SignalState) -> str:
+        """The string ``state`` shows: the junction's, or during a take-over the clearance of
+        whatever the other logic had shown."""
+        if self._override is not None:
+            shown, links = self._override
+            if state == shown:
+                return links
+            if (
+                shown.interval is Interval.AMBER
+                and state.interval is Interval.ALL_RED
+                and state.stage == shown.stage
+            ):
+                return self._all_red_from(links)
+        return self._junction.links(state)
+
     def _show(self, t_s: float, state: SignalState, links: str) -> None:
+        if self._override is not None and self._override[0] != state:
+            self._override = (state, links) if state.interval is Interval.ALL_RED else None
         if state.interval is Interval.GREEN:
-            if state.stage == 0:
+            # a cycle starts where the stage order wraps (stage 0 after the last stage)
+            if self._last_green_stage is not None and state.stage <= self._last_green_stage:
                 self._cycle_start_s = t_s
+            self._last_green_stage = state.stage
             if self._fallback and self._state is not None:
                 self._fallback_greens_served += 1
                 release = self._config.release_after_cycles
                 if (
                     release is not None
-                    and self._fallback_greens_served > release * self._rules.n_phases
+                    and self._fallback_greens_served > release * self._junction.n_stages
                 ):
                     self._fallback = False
                     self._fallback_reasons.clear()
@@ -571,73 +426,4 @@ class SignalGuard:
         self.monitor.observe(t_s, links)
         self._state = state
         self.last_links = links
-        self._head.apply(state)
-
-
-class WatchedController:
-    """Wraps a controller so that one that raises, answers nonsense or stops answering hands
-    the signal to the guard's fallback instead of stalling or crashing the control loop.
-
-    Args:
-        controller: any :class:`~signalsight.control.controllers.Controller`.
-        guard: told of every fault (:meth:`SignalGuard.fault`).
-        deadline_s: wall-clock seconds a decision may take; ``None`` calls the controller inline
-            (a hang then hangs the caller). With a deadline the controller runs in one worker
-            thread; a late answer is discarded and, while it is still busy, every tick is a fault.
-    """
-
-    def __init__(
-        self, controller: Any, guard: SignalGuard, *, deadline_s: float | None = None
-    ) -> None:
-        if deadline_s is not None and not deadline_s > 0:
-            raise ValueError(f"deadline must be > 0 s or None, got {deadline_s}")
-        self.controller = controller
-        self.guard = guard
-        self.deadline_s = deadline_s
-        self._pool: concurrent.futures.ThreadPoolExecutor | None = None
-        self._busy: concurrent.futures.Future[Any] | None = None
-
-    @property
-    def name(self) -> str:
-        return str(getattr(self.controller, "name", type(self.controller).__name__))
-
-    def __getattr__(self, item: str) -> Any:
-        # history, next_greens_s, mode, ... of the wrapped controller
-        return getattr(self.controller, item)
-
-    def reset(self) -> None:
-        self.controller.reset()
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = None
-
-    def decide(self, t_s: float, measurements: Measurements, state: SignalState) -> Decision:
-        try:
-            decision = self._call(t_s, measurements, state)
-        except TimeoutError as exc:
-            self.guard.fault(t_s, f"controller {self.name!r} did not answer: {exc}")
-            return HOLD
-        except Exception as exc:  # any failure of a controller must not reach the lights
-            self.guard.fault(t_s, f"controller {self.name!r} raised {type(exc).__name__}: {exc}")
-            return HOLD
-        if not isinstance(decision, Decision):
-            self.guard.fault(
-                t_s, f"controller {self.name!r} answered {decision!r}, expected a Decision"
-            )
-            return HOLD
-        return decision
-
-    def _call(self, t_s: float, measurements: Measurements, state: SignalState) -> Any:
-        if self.deadline_s is None:
-            return self.controller.decide(t_s, measurements, state)
-        if self._busy is not None and not self._busy.done():
-            raise TimeoutError(f"still busy with an earlier decision (> {self.deadline_s} s)")
-        if self._pool is None:
-            self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="controller")
-        self._busy = self._pool.submit(self.controller.decide, t_s, measurements, state)
-        try:
-            return self._busy.result(timeout=self.deadline_s)
-        except concurrent.futures.TimeoutError:
-            raise TimeoutError(f"no decision within {self.deadline_s} s") from None
+        self._head.apply(state, links)

@@ -157,6 +157,20 @@ class CheckedMeasurements(Measurements):
     excluded: frozenset[str] = field(default_factory=frozenset)
 
 
+def _view(raw: object, excluded: set[str]) -> tuple[dict[str, int], dict[str, float]]:
+    """The sensor's queues and gaps, without the excluded lanes' (malformed values dropped)."""
+    queue: dict[str, int] = {}
+    for lane, n in (getattr(raw, "queue_veh", None) or {}).items():
+        if lane not in excluded and isinstance(n, int) and not isinstance(n, bool) and n >= 0:
+            queue[lane] = n
+    gap: dict[str, float] = {}
+    for lane, g in (getattr(raw, "gap_s", None) or {}).items():
+        ok = isinstance(g, (int, float)) and not isinstance(g, bool) and g >= 0
+        if lane not in excluded and ok:
+            gap[lane] = float(g)
+    return queue, gap
+
+
 def check_count(value: object, max_count: float) -> tuple[int | None, str | None]:
     """A raw count as an integer, or ``None`` and why it is rejected.
 
@@ -288,9 +302,10 @@ class HealthMonitor:
         active: dict[str, set[LaneFault]] = {lane: set() for lane in self.lanes}
         transient: set[str] = set()
         raw_counts: Mapping[str, object] = {}
+        raw: object = None
         try:
             raw = self.sensor.read(t_s)
-            raw_counts = getattr(raw, "counts", raw)
+            raw_counts = getattr(raw, "counts", raw)  # type: ignore[arg-type]
             if not isinstance(raw_counts, Mapping):
                 raise TypeError(f"expected counts per lane, got {type(raw_counts).__name__}")
             self._check_sensor_clock(t_s, getattr(raw, "t_s", None))
@@ -337,7 +352,15 @@ class HealthMonitor:
                 excluded.add(lane)
         self._excluded = frozenset(excluded)
         counts = {lane: c for lane, c in good.items() if lane not in excluded}
-        return CheckedMeasurements(t_s=t_s, since_s=since, counts=counts, excluded=self._excluded)
+        queue, gap = _view(raw, excluded)
+        return CheckedMeasurements(
+            t_s=t_s,
+            since_s=since,
+            counts=counts,
+            queue_veh=queue,
+            gap_s=gap,
+            excluded=self._excluded,
+        )
 
     def _check_sensor_clock(self, t_s: float, sensor_t: object) -> None:
         if not isinstance(sensor_t, (int, float)) or isinstance(sensor_t, bool):

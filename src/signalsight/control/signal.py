@@ -1,24 +1,29 @@
-"""Signal states and the sequencer: the one place where the signal head is changed.
+"""The sequencer: the one place where the signal head is changed.
 
-A two-phase junction cycles ``green(0) → amber(0) → all-red → green(1) → amber(1) → all-red → …``.
-Controllers only decide when a green ends; the sequencer times the clearance (amber, all-red), holds
-a green to its minimum, ends it at its maximum (or earlier where the maximum cycle needs it), and
-sends every state through its :class:`~signalsight.control.guard.SignalGuard` — the conflict
-monitor and the only caller of ``SignalHead.apply``. The state the guard puts in force is the
-sequencer's state, so a refused request can never leave the two apart.
+A junction runs ``green(i) → amber(i) → all-red(i) → green(j) → …``, with ``j`` the next stage in
+program order unless the controller names another. Controllers only decide when a green ends (and,
+optionally, which stage follows); the sequencer times the clearance (each stage's amber and
+all-red, from the junction), holds a green to its minimum, ends it at its maximum (or earlier where
+the maximum cycle needs it), and sends every state through its
+:class:`~signalsight.control.guard.SignalGuard` — the conflict monitor and the only caller of
+``SignalHead.apply``. The state the guard puts in force is the sequencer's state, so a refused
+request can never leave the two apart.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from enum import StrEnum
-from typing import TYPE_CHECKING, Protocol
-
 from signalsight.control.eventlog import NULL_LOG, EventLog
+from signalsight.control.guard import GuardConfig, SignalGuard
+from signalsight.control.state import (
+    END_GREEN,
+    HOLD,
+    Decision,
+    Interval,
+    SignalHead,
+    SignalState,
+    Transition,
+)
 from signalsight.control.timing import TimingRules
-
-if TYPE_CHECKING:
-    from signalsight.control.guard import GuardConfig, SignalGuard
 
 __all__ = [
     "END_GREEN",
@@ -28,55 +33,10 @@ __all__ = [
     "SignalHead",
     "SignalSequencer",
     "SignalState",
+    "Transition",
 ]
 
 _EPS = 1e-9
-
-
-class Interval(StrEnum):
-    GREEN = "green"
-    AMBER = "amber"
-    ALL_RED = "all_red"
-
-
-@dataclass(frozen=True)
-class SignalState:
-    """Where the junction is: the stage (phase whose green, amber or following all-red it is),
-    the interval and when it began."""
-
-    stage: int
-    interval: Interval
-    since_s: float
-
-    def elapsed_s(self, t_s: float) -> float:
-        return t_s - self.since_s
-
-    def is_green(self, stage: int) -> bool:
-        return self.interval is Interval.GREEN and self.stage == stage
-
-
-@dataclass(frozen=True)
-class Decision:
-    """A controller's answer: keep the current green, or end it now."""
-
-    end_green: bool = False
-
-
-HOLD = Decision(False)
-END_GREEN = Decision(True)
-
-
-class SignalHead(Protocol):
-    """What shows the lights: SUMO's traffic light, or a real cabinet."""
-
-    def apply(self, state: SignalState) -> None:  # pragma: no cover - protocol
-        ...
-
-
-@dataclass(frozen=True)
-class Transition:
-    t_s: float
-    state: SignalState
 
 
 class SignalSequencer:
@@ -98,8 +58,6 @@ class SignalSequencer:
         *,
         log: EventLog = NULL_LOG,
     ) -> None:
-        from signalsight.control.guard import SignalGuard  # guard.py builds on this module
-
         self._guard = SignalGuard(head, rules, guard, log=log)
         self._rules = rules
         self._state: SignalState | None = None
@@ -139,17 +97,41 @@ class SignalSequencer:
             decision = HOLD
         elapsed = s.elapsed_s(t_s)
         requested = s
+        junction = self._guard.junction
+        n = junction.n_stages
         if s.interval is Interval.GREEN:
             at_max = t_s >= self._guard.green_deadline_s(s) - _EPS
             may_end = elapsed >= r.min_green_s - _EPS
             if at_max or (decision.end_green and may_end):
-                requested = SignalState(s.stage, Interval.AMBER, t_s)
+                nxt = decision.next_stage
+                if nxt is not None and (
+                    not isinstance(nxt, int)
+                    or isinstance(nxt, bool)
+                    or nxt == s.stage
+                    or not 0 <= nxt < n
+                ):
+                    self._guard.fault(
+                        t_s, f"controller asked for stage {nxt!r} after stage {s.stage}"
+                    )
+                    nxt = None
+                requested = SignalState(s.stage, Interval.AMBER, t_s, nxt)
         elif s.interval is Interval.AMBER:
-            if elapsed >= r.amber_s - _EPS:
-                requested = SignalState(s.stage, Interval.ALL_RED, t_s)
-        elif elapsed >= r.all_red_s - _EPS:
-            requested = SignalState((s.stage + 1) % r.n_phases, Interval.GREEN, t_s)
+            amber_s, all_red_s = self._guard.clearance_s(s)
+            if elapsed >= amber_s - _EPS:
+                if all_red_s <= _EPS:  # no all-red: the next green follows the amber at once
+                    requested = SignalState(s.target(n), Interval.GREEN, t_s)
+                else:
+                    requested = SignalState(s.stage, Interval.ALL_RED, t_s, s.next_stage)
+        elif elapsed >= self._guard.clearance_s(s)[1] - _EPS:
+            requested = SignalState(s.target(n), Interval.GREEN, t_s)
         self._state = self._guard.step(t_s, requested)
         if self._state != s:
             self.transitions.append(Transition(self._state.since_s, self._state))
         return self.state
+
+    def take_over(self, t_s: float, reason: str) -> SignalState:
+        """Take the lights from another logic (SUMO's own program): clear, then the fallback plan
+        (see :meth:`SignalGuard.take_over`)."""
+        self._state = self._guard.take_over(t_s, reason)
+        self.transitions.append(Transition(t_s, self._state))
+        return self._state
