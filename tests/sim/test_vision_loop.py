@@ -30,11 +30,10 @@ def test_counting_accuracy_does_not_let_lanes_cancel():
 
 
 def test_build_vision_maps_every_camera_to_its_approach_lane(network):
-    loop = build_vision(network, SMALL)
-    assert sorted(loop.sensor.camera_lanes.values()) == sorted(
-        a.lane_id for a in network.approaches
-    )
-    assert loop.sensor.camera_lanes == {a.name: a.lane_id for a in network.approaches}
+    names = {a.lane_id: a.name for a in network.approaches}
+    loop = build_vision(network.net_file, SMALL, junction_id="J", lane_names=names)
+    assert sorted(loop.sensor.lanes) == sorted(a.lane_id for a in network.approaches)
+    assert loop.sensor.counter_lanes == {a.name: a.lane_id for a in network.approaches}
 
 
 @pytest.mark.sumo

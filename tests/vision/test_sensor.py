@@ -93,7 +93,7 @@ def test_rejects_anything_but_pixels_and_bad_times():
     sensor.push(_frames(0.4, 1, names=("north",)))
     with pytest.raises(ValueError, match="backwards"):
         sensor.push(_frames(0.2, 2, names=("north",)))
-    with pytest.raises(ValueError, match="at least one camera"):
+    with pytest.raises(ValueError, match="at least one counter"):
         VisionSensor(ScriptedPipeline({}), {})
 
 

@@ -17,6 +17,7 @@ from typing import Any
 
 from signalsight.experiments.paper import PaperGroup, paper_groups
 from signalsight.provenance import provenance
+from signalsight.sim.metrics import RunMetrics
 from signalsight.sim.network import TwoRingNetwork, build_two_ring_network
 from signalsight.sim.runner import RunConfig, RunResult, run_ring
 from signalsight.sim.scenario import RingScenario
@@ -82,20 +83,25 @@ def run_jobs(
 def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
     """One machine-readable row (names are stable: other tools read them)."""
     m = result.metrics
+    if not isinstance(m, RunMetrics):
+        raise TypeError(f"row_for takes a ring run, got {type(m).__name__} metrics")
     controller = result.config.controller
+    in_paper = group is not None and controller in group.paper
     row: dict[str, Any] = {
         "experiment": group.experiment if group else None,
         "group": group.group if group else result.label,
         "left": result.left,
         "right": result.right,
         "controller": controller,
-        "sensor": result.config.sensor if controller == "smart" else None,
+        "sensor": None if controller in ("fixed", "webster-fixed") else result.config.sensor,
         "avg_speed_kmh": m.avg_speed_kmh,
         "time_lost_per_pass_s": m.time_lost_per_pass_s,
         "sumo_time_loss_per_pass_s": m.sumo_time_loss_per_pass_s,
-        "paper_avg_speed_kmh": group.paper_value(controller, "avg_speed_kmh") if group else None,
+        "paper_avg_speed_kmh": group.paper_value(controller, "avg_speed_kmh")
+        if group is not None and in_paper
+        else None,
         "paper_time_lost_per_pass_s": group.paper_value(controller, "time_lost_s")
-        if group
+        if group is not None and in_paper
         else None,
         "stops_per_pass": m.stops_per_pass,
         "waiting_time_per_pass_s": m.waiting_time_per_pass_s,
@@ -109,6 +115,8 @@ def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
         "seed": result.config.seed,
         "qmax_veh_h": result.config.qmax_veh_h,
         "formula": result.config.formula if controller == "smart" else None,
+        "drivers": result.config.drivers,
+        "controller_params": result.controller_params,
         "counting_accuracy": result.counting_accuracy,
         "vision": result.vision,
         "wall_s": result.wall_s,

@@ -36,6 +36,7 @@ class SumoCameraFeed:
         condition: lighting / weather.
         fps: camera frame rate (the paper's 5 frames/s).
         seed: seeds vehicle colours, textures and sensor noise (camera ``i`` uses ``seed + i``).
+        start_s: simulation time of the first frame (a SUMO net's begin time).
         jitter_seed: ``None`` for a steady rate; else a seeded irregular rate, the way a real
             network camera delivers: each interval drawn between 1/10 s and 1/3 s (10 to 3
             frames/s), with bursts of five frames at 1/10 s one interval in ten. Frames can only
@@ -54,6 +55,7 @@ class SumoCameraFeed:
         fps: float = 5.0,
         seed: int = 0,
         jitter_seed: int | None = None,
+        start_s: float = 0.0,
     ) -> None:
         if not (math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be > 0 frames/s, got {fps}")
@@ -66,7 +68,8 @@ class SumoCameraFeed:
         ]
         self._names = tuple(c.name for c in rig.cameras)
         self._frame = 0
-        self._next_s = 0.0
+        self.start_s = float(start_s)
+        self._next_s = self.start_s
         self._rng = None if jitter_seed is None else np.random.default_rng([jitter_seed, 11])
         self._burst = 0
         self.render_s = 0.0
@@ -78,7 +81,7 @@ class SumoCameraFeed:
 
     def _advance(self, t_s: float) -> None:
         if self._rng is None:
-            self._next_s = self._frame / self.fps
+            self._next_s = self.start_s + self._frame / self.fps
             return
         if self._burst > 0:
             self._burst -= 1

@@ -22,7 +22,10 @@ from signalsight.vision.camera import (
     CameraIntrinsics,
     LaneGeometry,
     PlacementConfig,
-    place_cameras,
+    check_view,
+    lane_point_from_end,
+    place_camera,
+    polyline_length_m,
 )
 from signalsight.vision.groundtruth import (
     CrossingEvent,
@@ -48,6 +51,7 @@ __all__ = [
     "approach_lanes",
     "build_camera_rig",
     "compass_side",
+    "lane_geometries",
     "road_scene",
     "vehicle_poses",
 ]
@@ -72,10 +76,96 @@ def _read_net(net_file: Path):
     return sumolib.net.readNet(str(net_file), withInternal=True)
 
 
+def _shape(lane) -> list[tuple[float, float]]:
+    return [(float(x), float(y)) for x, y, *_ in lane.getShape()]
+
+
+def _joined_shape(lane, need_m: float) -> list[tuple[float, float]]:
+    """``lane``'s centre line, extended upstream through its straightest predecessors (and the
+    junction lanes between) until it is ``need_m`` long or has no predecessor."""
+    shape = _shape(lane)
+    seen = {lane.getID()}
+    current = lane
+    while polyline_length_m(shape) < need_m:
+        preds = [p for p in current.getIncoming() if p.getID() not in seen]
+        if not preds:
+            break
+        end_dir = np.subtract(shape[1], shape[0])
+
+        def straightness(p, d=end_dir):
+            ps = _shape(p)
+            v = np.subtract(ps[-1], ps[-2])
+            return float(np.dot(v, d) / max(np.hypot(*v) * np.hypot(*d), 1e-9))
+
+        current = max(preds, key=straightness)
+        seen.add(current.getID())
+        prev = _shape(current)
+        if np.hypot(*np.subtract(prev[-1], shape[0])) < 1e-6:
+            prev = prev[:-1]
+        shape = prev + shape
+    return shape
+
+
+def _resample(shape: Sequence[tuple[float, float]], n: int) -> np.ndarray:
+    pts = np.asarray(shape, dtype=float)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    at = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(at, s, pts[:, 0]), np.interp(at, s, pts[:, 1])])
+
+
+def _centre_line(
+    shapes: Sequence[Sequence[tuple[float, float]]],
+) -> tuple[tuple[float, float], ...]:
+    """The centre line between the outermost of parallel lane shapes, sampled every few metres
+    back from their stop lines."""
+    if len(shapes) == 1:
+        return tuple(shapes[0])
+    outer = [LaneGeometry("outer", tuple(s)) for s in (shapes[0], shapes[-1])]
+    length = min(g.length_m for g in outer) * (1 - 1e-9)
+    ds = np.linspace(length, 0.0, max(int(length // 5.0), 2))
+    a = np.array([lane_point_from_end(outer[0], d) for d in ds])
+    b = np.array([lane_point_from_end(outer[1], d) for d in ds])
+    return tuple((float(x), float(y)) for x, y in (a + b) / 2.0)
+
+
+def lane_geometries(
+    net_file: Path,
+    lane_ids: Sequence[str],
+    lane_names: dict[str, str] | None = None,
+    *,
+    need_m: float = 0.0,
+) -> list[LaneGeometry]:
+    """The given approach lanes as geometry, named like :func:`approach_lanes`, each extended
+    upstream to ``need_m`` where it is shorter (an approach shorter than the camera's view joins
+    its upstream lanes).
+
+    Raises:
+        ValueError: a lane id the network does not have.
+    """
+    net = _read_net(Path(net_file))
+    out = []
+    for lane_id in lane_ids:
+        try:
+            lane = net.getLane(lane_id)
+        except KeyError:
+            raise ValueError(f"{Path(net_file).name} has no lane {lane_id!r}") from None
+        edge = lane.getEdge()
+        shape = _joined_shape(lane, need_m)
+        end = np.subtract(shape[-1], shape[-2])
+        n_lanes = len(edge.getLanes())
+        name = (lane_names or {}).get(lane_id) or (
+            compass_side((float(end[0]), float(end[1])))
+            + (f"_{lane.getIndex()}" if n_lanes > 1 else "")
+        )
+        out.append(LaneGeometry(name, tuple(shape), float(lane.getWidth()), lane_id))
+    return out
+
+
 def approach_lanes(
     net_file: Path, junction_id: str, lane_names: dict[str, str] | None = None
 ) -> list[LaneGeometry]:
-    """Incoming (signal-controlled where there is a signal) lanes of ``junction_id`` as geometry.
+    """Incoming lanes of node ``junction_id`` as geometry.
 
     Args:
         net_file: the SUMO network.
@@ -91,39 +181,37 @@ def approach_lanes(
     if not net.hasNode(junction_id):
         raise ValueError(f"expected a junction id of {Path(net_file).name}, got {junction_id!r}")
     node = net.getNode(junction_id)
-    lanes = []
-    for edge in node.getIncoming():
-        if edge.getFunction() == "internal" or edge.getID().startswith(":"):
-            continue
-        for lane in edge.getLanes():
-            shape = tuple((float(x), float(y)) for x, y in lane.getShape())
-            lanes.append(
-                (lane.getID(), lane.getIndex(), len(edge.getLanes()), shape, float(lane.getWidth()))
-            )
-    if not lanes:
+    ids = sorted(
+        lane.getID()
+        for edge in node.getIncoming()
+        if edge.getFunction() != "internal" and not edge.getID().startswith(":")
+        for lane in edge.getLanes()
+    )
+    if not ids:
         raise ValueError(f"junction {junction_id!r} has no incoming lanes")
-    out = []
-    for lane_id, index, n_lanes, shape, width in sorted(lanes):
-        end = np.subtract(shape[-1], shape[-2])
-        name = (lane_names or {}).get(lane_id) or (
-            compass_side((float(end[0]), float(end[1]))) + (f"_{index}" if n_lanes > 1 else "")
-        )
-        out.append(LaneGeometry(name, shape, width, lane_id))
-    return out
+    return lane_geometries(net_file, ids, lane_names)
 
 
 def road_scene(
     net_file: Path,
-    junction_id: str,
+    junction_id: str | None = None,
     *,
     stop_lanes: Sequence[LaneGeometry] = (),
     radius_m: float = 400.0,
     lamps_xy_m: Sequence[tuple[float, float]] = (),
+    centre_xy_m: tuple[float, float] | None = None,
 ) -> RoadScene:
     """All normal lanes within ``radius_m`` of the junction, its outline, stop lines and lamps."""
     net = _read_net(Path(net_file))
-    node = net.getNode(junction_id)
-    cx, cy = node.getCoord()[:2]
+    outline: tuple[tuple[float, float], ...] = ()
+    if centre_xy_m is None:
+        if junction_id is None:
+            raise ValueError("road_scene needs a junction id or a centre point")
+        node = net.getNode(junction_id)
+        cx, cy = node.getCoord()[:2]
+        outline = tuple((float(x), float(y)) for x, y, *_ in node.getShape())
+    else:
+        cx, cy = centre_xy_m
     lanes = []
     for edge in net.getEdges(withInternal=False):
         for lane in edge.getLanes():
@@ -136,7 +224,6 @@ def road_scene(
                         lane.getID(), tuple(map(tuple, shape)), float(lane.getWidth()), lane.getID()
                     )
                 )
-    outline = tuple((float(x), float(y)) for x, y, *_ in node.getShape())
     return RoadScene(
         lanes=tuple(lanes),
         stop_lines=tuple(stop_lanes),
@@ -194,12 +281,26 @@ def vehicle_poses(
 
 @dataclass(frozen=True)
 class CameraRig:
-    """The cameras of one junction, the road they see, and each camera's own stop-line lane."""
+    """The cameras of one junction, the road they see, and what each camera counts.
+
+    Attributes:
+        junction_xy_m: the junction's centre.
+        cameras: one per approach (edge).
+        lanes: per camera, its approach as one lane: the edge's centre line, as wide as all its
+            lanes (the lane itself on a one-lane approach); its end is the approach's stop line.
+        scene: the road the renderer draws.
+        camera_lanes: per camera, the individual lanes it counts (empty: ``lanes``).
+    """
 
     junction_xy_m: tuple[float, float]
     cameras: tuple[Camera, ...]
     lanes: tuple[LaneGeometry, ...]
     scene: RoadScene
+    camera_lanes: tuple[tuple[LaneGeometry, ...], ...] = ()
+
+    def lanes_of(self, index: int) -> tuple[LaneGeometry, ...]:
+        """The lanes camera ``index`` counts."""
+        return self.camera_lanes[index] if self.camera_lanes else (self.lanes[index],)
 
     def select(self, names: Sequence[str]) -> CameraRig:
         """Only the named cameras (``all`` or an empty list keeps every camera).
@@ -219,25 +320,138 @@ class CameraRig:
             tuple(self.cameras[i] for i in keep),
             tuple(self.lanes[i] for i in keep),
             self.scene,
+            tuple(self.lanes_of(i) for i in keep) if self.camera_lanes else (),
         )
+
+
+# tried in order until the approach fits the picture: (setback m, lateral m, hfov deg)
+_PLACEMENTS = ((16.0, 4.0, 60.0), (24.0, 4.0, 60.0), (20.0, 6.0, 75.0), (30.0, 6.0, 75.0),
+               (26.0, 8.0, 90.0), (40.0, 8.0, 90.0))  # fmt: skip
+
+
+def _place(
+    approach: LaneGeometry,
+    lanes: Sequence[LaneGeometry],
+    intrinsics: CameraIntrinsics | None,
+    placement: PlacementConfig | None,
+) -> Camera:
+    """A camera for ``approach``: the given placement, else the first of :data:`_PLACEMENTS`
+    that sees every lane's stop line and the stretch upstream (80 m, or all of an approach that
+    is shorter and has no lanes upstream to join)."""
+    view_m = min(PlacementConfig().view_length_m, approach.length_m - 0.5)
+    if placement is not None or len(lanes) == 1:
+        cfg = placement or PlacementConfig(view_length_m=view_m)
+        return place_camera(approach, intrinsics, cfg)
+    base = intrinsics or CameraIntrinsics()
+    last: ValueError | None = None
+    for setback, lateral, hfov in _PLACEMENTS:
+        cfg = PlacementConfig(
+            setback_m=setback, lateral_m=lateral + approach.width_m / 2, view_length_m=view_m
+        )
+        k = CameraIntrinsics(base.width_px, base.height_px, max(hfov, base.hfov_deg))
+        try:
+            camera = place_camera(approach, k, cfg)
+            for lane in lanes:
+                check_view(camera, lane, cfg.view_length_m, margin_px=cfg.margin_px)
+        except ValueError as exc:
+            last = exc
+            continue
+        return camera
+    raise ValueError(f"no camera placement sees approach {approach.name!r}: {last}")
 
 
 def build_camera_rig(
     net_file: Path,
-    junction_id: str,
+    junction_id: str | None = None,
     *,
+    lanes: Sequence[str] | None = None,
     intrinsics: CameraIntrinsics | None = None,
     placement: PlacementConfig | None = None,
     lane_names: dict[str, str] | None = None,
 ) -> CameraRig:
-    """One camera per incoming lane of ``junction_id`` (paper Sec. III-C), and the road scene."""
-    lanes = approach_lanes(net_file, junction_id, lane_names)
-    cameras = place_cameras(lanes, intrinsics, placement)
+    """One camera per approach of a junction (paper Sec. III-C), every lane of it in view.
+
+    Args:
+        net_file: the network.
+        junction_id: the node whose incoming lanes are watched (the rings' ``J``), when
+            ``lanes`` is not given.
+        lanes: the approach lanes to watch (a traffic light's controlled lanes); lanes of one
+            edge share a camera.
+        intrinsics: the cameras' resolution and field of view.
+        placement: lamppost placement; default: :class:`PlacementConfig`, moved back and
+            widened where a multi-lane approach does not fit.
+        lane_names: lane id -> name for one-lane approaches (the camera takes the name).
+    """
+    view_m = (placement or PlacementConfig()).view_length_m
+    if lanes is None:
+        if junction_id is None:
+            raise ValueError("build_camera_rig needs a junction id or the approach lanes")
+        ids = [g.lane_id for g in approach_lanes(net_file, junction_id, lane_names)]
+    else:
+        ids = list(lanes)
+    if not ids:
+        raise ValueError("expected at least one approach lane to watch, got none")
+    geoms = lane_geometries(net_file, ids, lane_names, need_m=view_m + 1.0)
+    groups: dict[str, list[LaneGeometry]] = {}
+    for g in geoms:
+        groups.setdefault(g.lane_id.rsplit("_", 1)[0], []).append(g)
+    approaches: list[LaneGeometry] = []
+    per_camera: list[tuple[LaneGeometry, ...]] = []
+    used: dict[str, int] = {}
+    for edge_lanes in groups.values():
+        edge_lanes.sort(key=lambda g: int(g.lane_id.rsplit("_", 1)[1]))
+        if len(edge_lanes) == 1:
+            approach = edge_lanes[0]
+            base = approach.name
+        else:
+            shape = _centre_line([g.shape_xy_m for g in edge_lanes])
+            width = sum(g.width_m for g in edge_lanes)
+            end = np.subtract(shape[-1], shape[-2])
+            base = compass_side((float(end[0]), float(end[1])))
+            approach = LaneGeometry(base, shape, width, edge_lanes[0].lane_id.rsplit("_", 1)[0])
+        used[base] = used.get(base, 0) + 1
+        name = base if used[base] == 1 else f"{base}{used[base]}"
+        if name != approach.name:
+            approach = LaneGeometry(name, approach.shape_xy_m, approach.width_m, approach.lane_id)
+        if len(edge_lanes) > 1:
+            edge_lanes = [
+                LaneGeometry(f"{name}_{g.lane_id.rsplit('_', 1)[1]}", g.shape_xy_m, g.width_m,
+                             g.lane_id)
+                for g in edge_lanes
+            ]  # fmt: skip
+        else:
+            edge_lanes = [approach]
+        approaches.append(approach)
+        per_camera.append(tuple(edge_lanes))
+    cameras = tuple(
+        _place(a, lanes_, intrinsics, placement)
+        for a, lanes_ in zip(approaches, per_camera, strict=True)
+    )
+    cameras = tuple(
+        Camera(a.name, c.intrinsics, c.pose) for a, c in zip(approaches, cameras, strict=True)
+    )
     net = _read_net(Path(net_file))
+    if junction_id is None or lanes is not None:
+        # the node most of the approaches end at (a traffic light may span several)
+        ends = [net.getLane(g.lane_id).getEdge().getToNode().getID() for g in geoms]
+        junction_id = max(set(ends), key=ends.count)
     cx, cy = net.getNode(junction_id).getCoord()[:2]
-    lamps = tuple((c.pose.x_m, c.pose.y_m) for c in cameras)
-    scene = road_scene(net_file, junction_id, stop_lanes=lanes, lamps_xy_m=lamps)
-    return CameraRig((float(cx), float(cy)), cameras, tuple(lanes), scene)
+    scene = road_scene(
+        net_file,
+        junction_id,
+        stop_lanes=[g for lanes_ in per_camera for g in lanes_]
+        if lanes is not None
+        else approaches,
+        lamps_xy_m=[(c.pose.x_m, c.pose.y_m) for c in cameras],
+    )
+    multi = any(len(x) > 1 for x in per_camera)
+    return CameraRig(
+        (float(cx), float(cy)),
+        cameras,
+        tuple(approaches),
+        scene,
+        tuple(per_camera) if multi else (),
+    )
 
 
 FrameSink = Callable[[Camera, int, float, RenderedFrame], None]

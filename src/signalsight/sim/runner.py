@@ -1,12 +1,17 @@
 """The simulation run loop: SUMO moves the cars, a sensor counts, a controller times the signal.
 
-One tick per simulation step (0.2 s by default — the paper's camera rate of 5 frames/s):
+:func:`run` takes any scenario (the paper's rings or a SUMO net), prepares it
+(:mod:`signalsight.sim.setup`), picks the controller from the registry
+(:mod:`signalsight.sim.controllers`) and the sensor, and runs one loop. One tick per simulation
+step (0.2 s by default — the paper's camera rate of 5 frames/s):
 
-1. ``sensor.read(t)`` — counts since the previous tick, through the lane health monitor;
+1. ``sensor.read(t)`` — counts since the previous tick (and queues, virtual-loop gaps), through
+   the lane health monitor;
 2. ``controller.decide(t, measurements, state)`` — keep or end the current green (a controller
-   that raises or answers nonsense hands the signal to the guard's fallback plan);
-3. ``sequencer.step(t, decision)`` — through the guard (conflict monitor, built from SUMO's
-   junction foes), the only place the signal head changes;
+   that raises or answers nonsense hands the signal to the guard's fallback plan); for SUMO's own
+   logics SUMO decides inside the step, fed by the cameras' virtual loops under the vision sensor;
+3. ``sequencer.step(t, decision)`` — through the guard, the only place the signal head changes;
+   for SUMO's logics the guard checks every state SUMO shows and takes over on a problem;
 4. ``simulationStep()`` and metric sampling.
 """
 
@@ -22,36 +27,32 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
-from signalsight.control.controllers import (
-    Controller,
-    FixedTimeController,
-    WebsterConfig,
-    WebsterController,
-)
+from signalsight.control.controllers import Controller, FixedTimeController
 from signalsight.control.eventlog import NULL_LOG, EventLog, JsonlEventLog
-from signalsight.control.guard import ConflictMatrix, GuardConfig, WatchedController
+from signalsight.control.guard import GuardConfig
 from signalsight.control.health import HealthConfig, HealthMonitor
-from signalsight.control.signal import Interval, SignalSequencer, SignalState
+from signalsight.control.signal import Interval, SignalSequencer
 from signalsight.control.timing import TimingRules
+from signalsight.control.watchdog import WatchedController
+from signalsight.sim.controllers import ControllerContext, get_controller
+from signalsight.sim.junction import SumoSignalHead
 from signalsight.sim.metrics import MetricsCollector, RunMetrics
-from signalsight.sim.network import JUNCTION_ID, SPEED_LIMIT_MS, TwoRingNetwork, sumo_binary
-from signalsight.sim.scenario import (
-    RingScenario,
-    laps_needed,
-    place_vehicles,
-    split_even,
-    write_routes,
-)
+from signalsight.sim.netscenario import NetScenario
+from signalsight.sim.network import TwoRingNetwork, build_two_ring_network, sumo_binary
+from signalsight.sim.programs import PROGRAM_ID, write_program
+from signalsight.sim.scenario import DRIVERS, RingScenario
 from signalsight.sim.sensors import GroundTruthSensor
+from signalsight.sim.setup import Prepared, design_greens_s, prepare_net, prepare_ring
 from signalsight.sim.sumo import import_libsumo
+from signalsight.sim.trips import TripMetrics, trip_metrics
 from signalsight.traffic.measurements import Sensor
-from signalsight.traffic.webster import flow_ratio, plan_greens
+from signalsight.traffic.webster import flow_ratio
 from signalsight.vision.sensor import VisionConfig
 
 if TYPE_CHECKING:
     from signalsight.sim.vision_loop import VisionLoop
 
-__all__ = ["RunConfig", "RunResult", "SumoSignalHead", "design_greens_s", "run_ring"]
+__all__ = ["SENSORS", "RunConfig", "RunResult", "design_greens_s", "run", "run_ring"]
 
 SENSORS = ("truth", "vision")
 
@@ -61,23 +62,32 @@ class RunConfig:
     """Everything a run depends on besides the scenario.
 
     Attributes:
-        controller: ``"fixed"`` or ``"smart"``.
-        duration_s: simulated time (the same for both controllers of a group, for fairness).
+        controller: a name of :data:`~signalsight.sim.controllers.CONTROLLERS` (``fixed``,
+            ``smart``, ``actuated`` ...).
+        duration_s: simulated time on the rings (the same for every controller of a group); a
+            net's period is its scenario's ``begin_s`` .. ``end_s``.
         step_s: SUMO step and control tick (0.2 s = the paper's 5 frames/s).
         seed: SUMO's seed and the phase of the even vehicle placement.
         fixed_greens_s: the fixed-time greens (and the smart controller's initial ones); ``None``
-            computes them with Webster's original formula from the scenario's design flows.
-        qmax_veh_h: maximum flow used in every flow ratio.
-        qmax_source: where ``qmax_veh_h`` came from (``paper``, ``calibrated``, ``user``).
+            takes the scenario's (rings: Webster's original formula from design flows; nets:
+            the traffic light's program).
+        qmax_veh_h: maximum (saturation) flow of one lane in every flow ratio.
+        qmax_source: where ``qmax_veh_h`` came from (``paper``, ``calibrated``, ``user``,
+            ``default``).
         formula: the smart controller's cycle formula (``paper`` or ``webster``).
-        sensor: what the smart controller reads: ``"truth"`` (SUMO stop-line counts) or
-            ``"vision"`` (rendered cameras → detector → tracker → two-sector counter). Fixed-time
-            control reads nothing.
+        sensor: what the controller reads: ``"truth"`` (SUMO) or ``"vision"`` (rendered cameras
+            → detector → tracker → two-sector counter). Fixed-time control reads nothing; with
+            ``vision`` the cameras still run and their counting accuracy is reported.
         vision: the cameras and pipeline of the vision sensor.
         video_dir: with the vision sensor, write one annotated video per camera here.
-        rules: amber, all-red and green bounds.
+        rules: amber, all-red and green bounds (a net's amber and all-red minima come from
+            ``min_amber_s`` / ``min_all_red_s`` instead).
         event_log: a JSON-lines file to append the run's events to (plans, counts, faults,
             guard refusals); ``None`` for none.
+        drivers: the rings' drivers: ``paper`` (identical) or ``sumo`` (SUMO's random ones).
+        controller_options: the controller's own options as pairs (``max_gap_s`` ...).
+        min_amber_s: a net's shortest amber (a program's shorter one is lengthened).
+        min_all_red_s: a net's shortest all-red.
     """
 
     controller: str = "fixed"
@@ -93,29 +103,43 @@ class RunConfig:
     rules: TimingRules = field(default_factory=TimingRules)
     event_log: str | None = None
     video_dir: str | None = None
+    drivers: str = "paper"
+    controller_options: tuple[tuple[str, object], ...] = ()
+    min_amber_s: float = 3.0
+    min_all_red_s: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.controller not in ("fixed", "smart"):
-            raise ValueError(f"controller must be 'fixed' or 'smart', got {self.controller!r}")
+        spec = get_controller(self.controller)
         if self.sensor not in SENSORS:
             raise ValueError(f"sensor must be one of {SENSORS}, got {self.sensor!r}")
+        if self.sensor == "vision" and spec.camera_input is None:
+            raise ValueError(
+                f"controller {self.controller!r} runs SUMO's logic on SUMO's own detectors and "
+                "cannot take camera input: use --sensor truth"
+            )
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ValueError(f"duration must be > 0 s, got {self.duration_s}")
         if not 0 < self.step_s <= 1.0:
             raise ValueError(f"step must be in (0, 1] s, got {self.step_s}")
+        if self.drivers not in DRIVERS:
+            raise ValueError(f"--drivers must be one of {', '.join(DRIVERS)}, got {self.drivers!r}")
+        if not (math.isfinite(self.min_amber_s) and self.min_amber_s > 0):
+            raise ValueError(f"--min-amber must be > 0 s, got {self.min_amber_s}")
+        if not (math.isfinite(self.min_all_red_s) and self.min_all_red_s >= 0):
+            raise ValueError(f"--min-all-red must be >= 0 s, got {self.min_all_red_s}")
         flow_ratio(0.0, self.qmax_veh_h)
+        if spec.sumo_logic is not None:
+            spec.params(dict(self.controller_options))  # validates the options
 
 
 @dataclass(frozen=True)
 class RunResult:
     """One run: what was simulated, how the signal ran, and the metrics."""
 
-    left: int
-    right: int
     label: str
     config: RunConfig
     greens_s: tuple[float, ...]
-    metrics: RunMetrics
+    metrics: RunMetrics | TripMetrics
     cycles: list[dict[str, Any]]
     plans: list[dict[str, Any]]
     transitions: list[tuple[float, int, str]]
@@ -123,6 +147,12 @@ class RunResult:
     guard_violations: int = 0
     guard_refusals: list[dict[str, Any]] = field(default_factory=list)
     vision: dict[str, Any] | None = None
+    left: int | None = None
+    right: int | None = None
+    kind: str = "ring"
+    junction: dict[str, Any] = field(default_factory=dict)
+    controller_params: dict[str, Any] = field(default_factory=dict)
+    period_s: tuple[float, float] = (0.0, 0.0)
 
     @property
     def counting_accuracy(self) -> float | None:
@@ -157,73 +187,8 @@ class RunResult:
         }
 
 
-class SumoSignalHead:
-    """Shows a :class:`SignalState` on SUMO's traffic light ``tls_id``.
-
-    Each controlled link is green when its incoming lane's road has green, amber in its amber, red
-    otherwise (straight-on links only; no permissive greens needed on the rings).
-    """
-
-    def __init__(self, sumo: ModuleType, tls_id: str, lane_road: dict[str, int]) -> None:
-        self._sumo = sumo
-        self._tls = tls_id
-        links = sumo.trafficlight.getControlledLinks(tls_id)
-        self._link_roads: list[int] = []
-        for index, group in enumerate(links):
-            if not group:
-                raise RuntimeError(f"traffic light {tls_id!r} link {index} controls no connection")
-            incoming = group[0][0]
-            if incoming not in lane_road:
-                raise RuntimeError(
-                    f"link {index} of {tls_id!r} comes from unknown lane {incoming!r}"
-                )
-            self._link_roads.append(lane_road[incoming])
-        self.last_state = ""
-
-    @property
-    def link_stages(self) -> tuple[int, ...]:
-        """Stage (road) of each controlled link, in SUMO's link index order."""
-        return tuple(self._link_roads)
-
-    def state_string(self, state: SignalState) -> str:
-        chars = []
-        for road in self._link_roads:
-            if road == state.stage and state.interval is Interval.GREEN:
-                chars.append("G")
-            elif road == state.stage and state.interval is Interval.AMBER:
-                chars.append("y")
-            else:
-                chars.append("r")
-        return "".join(chars)
-
-    def apply(self, state: SignalState) -> None:
-        s = self.state_string(state)
-        self._sumo.trafficlight.setRedYellowGreenState(self._tls, s)
-        self.last_state = s
-
-
-def design_greens_s(
-    scenario: RingScenario, network: TwoRingNetwork, qmax_veh_h: float, rules: TimingRules
-) -> tuple[float, ...]:
-    """Fixed-time greens for any vehicle amounts, with Webster's original formula.
-
-    The design flow of a road is the flow its fuller lane carries at free speed:
-    ``vehicles in that lane × speed limit / lane loop length``.
-    """
-    ratios = []
-    for ring in (0, 1):
-        per_lane = split_even(scenario.amounts[ring])
-        flows = [
-            n * SPEED_LIMIT_MS / network.loop_lengths_m[2 * ring + d] * 3600.0
-            for d, n in enumerate(per_lane)
-        ]
-        ratios.append(flow_ratio(max(flows), qmax_veh_h))
-    plan = plan_greens(ratios, rules.lost_time_s, formula="webster", limits=rules.webster_limits())
-    return tuple(round(g, 1) for g in plan.greens_s)
-
-
 def _cycles(transitions: list[tuple[float, int, str]], end_s: float) -> list[dict[str, Any]]:
-    """Greens per cycle (a cycle starts at each green of phase 0)."""
+    """Greens per cycle (a cycle starts at each green of stage 0)."""
     greens: list[tuple[float, int, float]] = []
     for i, (t, stage, interval) in enumerate(transitions):
         if interval == Interval.GREEN.value:
@@ -242,11 +207,31 @@ def _cycles(transitions: list[tuple[float, int, str]], end_s: float) -> list[dic
     return cycles
 
 
-def _vision_summary(vision: VisionLoop, metrics: RunMetrics, wall_s: float) -> dict[str, Any]:
+def _transitions_from_links(
+    trace: list[tuple[float, str]], prepared: Prepared
+) -> list[tuple[float, int, str]]:
+    """A SUMO logic's shown states as (t, stage, interval): a green is the stage it shows; an
+    amber or all-red belongs to the stage before."""
+    greens = {s.green: k for k, s in enumerate(prepared.junction.stages)}
+    out: list[tuple[float, int, str]] = []
+    stage = 0
+    for t, links in trace:
+        if links in greens:
+            stage = greens[links]
+            interval = Interval.GREEN.value
+        elif "y" in links:
+            interval = Interval.AMBER.value
+        else:
+            interval = Interval.ALL_RED.value
+        if not out or out[-1][1:] != (stage, interval):
+            out.append((t, stage, interval))
+    return out
+
+
+def _vision_summary(vision: VisionLoop, true: dict[str, int], wall_s: float) -> dict[str, Any]:
     """Counts, counting accuracy (against the truth the controller did not use) and timings."""
     from signalsight.sim.vision_loop import counting_accuracy
 
-    true = dict(metrics.passes_per_lane)
     counted = vision.sensor.totals
     overall, per_lane = counting_accuracy(counted, true)
     timings = vision.timings()
@@ -255,11 +240,74 @@ def _vision_summary(vision: VisionLoop, metrics: RunMetrics, wall_s: float) -> d
     return {
         "config": asdict(vision.config),
         "counted": counted,
-        "true": true,
+        "true": dict(true),
         "counting_accuracy": overall,
         "counting_accuracy_per_lane": per_lane,
         "timings_s": timings,
     }
+
+
+def _sumo_args(
+    prepared: Prepared, config: RunConfig, workdir: Path, extra: list[Path]
+) -> list[str]:
+    args = [sumo_binary("sumo"), *prepared.sumo_args]
+    files = [*prepared.additional, *extra]
+    if files:
+        args += ["--additional-files", ",".join(str(p) for p in files)]
+    args += [
+        "--step-length", str(config.step_s),
+        "--seed", str(config.seed),
+        "--no-step-log", "true",
+        "--no-warnings", "true",
+        "--duration-log.disable", "true",
+    ]  # fmt: skip
+    if prepared.kind == "net":
+        args += [
+            "--tripinfo-output", str(workdir / "tripinfo.xml"),
+            "--tripinfo-output.write-unfinished", "true",
+            "--tripinfo-output.write-undeparted", "true",
+        ]  # fmt: skip
+    return args
+
+
+def run(
+    scenario: RingScenario | NetScenario,
+    config: RunConfig,
+    *,
+    network: TwoRingNetwork | None = None,
+    workdir: Path | None = None,
+    on_step: Callable[[float, ModuleType], None] | None = None,
+) -> RunResult:
+    """Simulate ``scenario`` (the rings, on ``network``, or a SUMO net) under ``config``.
+
+    Args:
+        on_step: called after every simulation step with the time and the SUMO handle (used by
+            the renderer to take vehicle poses; never by controllers).
+    """
+    tmp = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="signalsight-run-"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    if isinstance(scenario, RingScenario):
+        prepared = prepare_ring(
+            scenario,
+            network or build_two_ring_network(tmp),
+            workdir=tmp,
+            duration_s=config.duration_s,
+            seed=config.seed,
+            qmax_veh_h=config.qmax_veh_h,
+            rules=config.rules,
+            fixed_greens_s=config.fixed_greens_s,
+            drivers=config.drivers,
+        )
+    else:
+        prepared = prepare_net(
+            scenario,
+            qmax_veh_h=config.qmax_veh_h,
+            min_amber_s=config.min_amber_s,
+            min_all_red_s=config.min_all_red_s,
+            fixed_greens_s=config.fixed_greens_s,
+            base_rules=config.rules,
+        )
+    return simulate(prepared, config, workdir=tmp, on_step=on_step)
 
 
 def run_ring(
@@ -270,141 +318,248 @@ def run_ring(
     workdir: Path | None = None,
     on_step: Callable[[float, ModuleType], None] | None = None,
 ) -> RunResult:
-    """Simulate ``scenario`` on the two-ring ``network`` under ``config``.
+    """:func:`run` on the paper's two-ring ``network``."""
+    return run(scenario, config, network=network, workdir=workdir, on_step=on_step)
 
-    Args:
-        on_step: called after every simulation step with the time and the SUMO handle (used by
-            the renderer to take vehicle poses; never by controllers).
-    """
+
+def simulate(
+    prepared: Prepared,
+    config: RunConfig,
+    *,
+    workdir: Path,
+    on_step: Callable[[float, ModuleType], None] | None = None,
+) -> RunResult:
+    """The one run loop every scenario shares."""
     sumo = import_libsumo()
-    greens = config.fixed_greens_s or design_greens_s(
-        scenario, network, config.qmax_veh_h, config.rules
-    )
-    tmp = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="signalsight-run-"))
-    tmp.mkdir(parents=True, exist_ok=True)
-    laps = laps_needed(config.duration_s, min(network.loop_lengths_m), SPEED_LIMIT_MS)
-    placements = place_vehicles(scenario, network.loops, laps=laps, seed=config.seed)
-    routes = write_routes(placements, tmp / f"vehicles-{os.getpid()}.rou.xml")
-
-    lanes = tuple(a.lane_id for a in network.approaches)
-    lane_road = {a.lane_id: a.road for a in network.approaches}
-    roads = tuple(tuple(a.lane_id for a in network.approaches if a.road == r) for r in (0, 1))
-
+    spec = get_controller(config.controller)
     events: EventLog = NULL_LOG
     if config.event_log is not None:
         events = JsonlEventLog(config.event_log)
-        events.write("run", 0.0, scenario=asdict(scenario), config=asdict(config), pid=os.getpid())
-
-    controller: Controller
-    if config.controller == "fixed":
-        controller = FixedTimeController(greens, tick_s=config.step_s)
-    else:
-        controller = WebsterController(
-            WebsterConfig(
-                roads=roads,
-                initial_greens_s=greens,
-                qmax_veh_h=config.qmax_veh_h,
-                formula=config.formula,
-                rules=config.rules,
-            ),
-            tick_s=config.step_s,
-            log=events,
+        events.write(
+            "run",
+            0.0,
+            scenario=prepared.name,
+            config=asdict(config),
+            junction=_junction_summary(prepared),
+            pid=os.getpid(),
         )
+    junction, rules = prepared.junction, prepared.rules
+    if (spec.needs_queues or spec.sumo_logic) and not junction.lanes:
+        # a controller that reads detectors needs approach lanes to put them on
+        raise ValueError(
+            f"controller {spec.name!r} needs approach lanes; {junction.name!r} has none"
+        )
+    options = dict(config.controller_options)
+    ctx = ControllerContext(
+        junction=junction,
+        rules=rules,
+        fixed_greens_s=prepared.fixed_greens_s,
+        demand_greens_s=prepared.demand_greens_s,
+        qmax_veh_h=config.qmax_veh_h,
+        formula=config.formula,
+        tick_s=config.step_s,
+        log=events,
+        options=options,
+    )
+    extra: list[Path] = []
+    controller: Controller | None = None
+    controller_params: dict[str, Any] = {}
+    if spec.sumo_logic is not None:
+        params = spec.params(options)
+        controller_params = asdict(params)
+        extra.append(
+            write_program(
+                junction,
+                spec.sumo_logic,
+                rules,
+                params,
+                workdir / f"program-{os.getpid()}.add.xml",
+            )
+        )
+    else:
+        controller = spec.make(ctx)  # type: ignore[misc]
+        controller_params = (
+            {"greens_s": list(prepared.fixed_greens_s)} if spec.name == "fixed" else {}
+        )
+        if spec.name == "webster-fixed":
+            controller_params = {"greens_s": list(prepared.demand_greens_s)}
 
-    vision = None
-    if config.controller == "smart" and config.sensor == "vision":
+    vision: VisionLoop | None = None
+    if config.sensor == "vision":
         from signalsight.sim.vision_loop import build_vision
 
         vision = build_vision(
-            network,
+            prepared.net_file,
             config.vision,
+            junction_id=prepared.camera_node,
+            lanes=None if prepared.camera_node else prepared.lanes,
+            lane_names=prepared.lane_names or None,
             seed=config.seed,
             video_dir=None if config.video_dir is None else Path(config.video_dir),
-            video_prefix=f"{scenario.left}-{scenario.right}_",
+            video_prefix=_video_prefix(prepared),
+            queue_m=_queue_m(prepared) if spec.needs_queues else None,
+            exit_m=prepared.exit_shapes if spec.needs_queues else None,
+            start_s=prepared.begin_s,
         )
 
+    n_steps = round((prepared.end_s - prepared.begin_s) / config.step_s)
     started = time.perf_counter()
-    sumo.start(
-        [
-            sumo_binary("sumo"),
-            "--net-file",
-            str(network.net_file),
-            "--route-files",
-            str(routes),
-            "--step-length",
-            str(config.step_s),
-            "--seed",
-            str(config.seed),
-            "--time-to-teleport",
-            "-1",  # no vehicle may jump a queue
-            "--no-step-log",
-            "true",
-            "--no-warnings",
-            "true",
-            "--duration-log.disable",
-            "true",
-        ]
-    )
+    sumo.start(_sumo_args(prepared, config, workdir, extra))
+    shown: list[tuple[float, str]] = []
     try:
-        head = SumoSignalHead(sumo, JUNCTION_ID, lane_road)
-        conflicts = ConflictMatrix.from_sumo_net(network.net_file, JUNCTION_ID, head.link_stages)
+        head = SumoSignalHead(sumo, prepared.tls_id)
         sequencer = SignalSequencer(
-            head, config.rules, GuardConfig(conflicts, fallback_greens_s=greens), log=events
+            head,
+            rules,
+            GuardConfig(junction, fallback_greens_s=prepared.fixed_greens_s),
+            log=events,
         )
-        watched = WatchedController(controller, sequencer.guard)
+        views = prepared.views if spec.needs_queues else ()
         # the truth sensor's cumulative totals are also the evaluation's passes per lane
-        sensor = GroundTruthSensor(sumo, lanes)
-        control_sensor: Sensor = sensor
-        if vision is not None:
-            control_sensor = vision.sensor  # the controller sees the cameras, not SUMO
+        truth = GroundTruthSensor(sumo, prepared.lanes, views)
+        control_sensor: Sensor = truth if vision is None else vision.sensor
         checked = HealthMonitor(
-            control_sensor, lanes, HealthConfig(qmax_veh_h=config.qmax_veh_h), log=events
+            control_sensor,
+            prepared.lanes,
+            HealthConfig(qmax_veh_h=config.qmax_veh_h),
+            log=events,
         )
-        metrics = MetricsCollector(sumo, config.step_s)
-        n_steps = round(config.duration_s / config.step_s)
-        state = sequencer.start(0.0)
+        ring_metrics = MetricsCollector(sumo, config.step_s) if prepared.kind == "ring" else None
+        external = spec.sumo_logic is not None
+        loops: dict[str, str] = {}
+        if external:
+            sumo.trafficlight.setProgram(prepared.tls_id, PROGRAM_ID)
+            if vision is not None and spec.sumo_logic == "actuated":
+                loops = _virtual_loops(sumo, vision, junction.lanes)
+            watched = None
+        else:
+            watched = WatchedController(controller, sequencer.guard)
+        if not external:
+            sequencer.start(prepared.begin_s)
+        passes_at_warmup: dict[str, int] | None = None
         for k in range(n_steps):
-            t = k * config.step_s
+            t = prepared.begin_s + k * config.step_s
+            if passes_at_warmup is None and t >= prepared.measured_from_s - 1e-9:
+                passes_at_warmup = truth.totals
             if k > 0:
                 measured = checked.read(t)
                 if measured.total:
                     events.write("count", t, counts=dict(measured.counts))
-                state = sequencer.step(t, watched.decide(t, measured, state))
+                if watched is not None:
+                    sequencer.step(t, watched.decide(t, measured, sequencer.state))
+                else:
+                    for loop_id, lane in loops.items():
+                        gap = measured.gap_s.get(lane, math.inf)
+                        sumo.inductionloop.overrideTimeSinceDetection(
+                            loop_id, gap if math.isfinite(gap) else 1e6
+                        )
             sumo.simulationStep()
-            sensor.observe()
-            metrics.sample()
+            truth.observe(t + config.step_s if views else None)
+            if ring_metrics is not None:
+                ring_metrics.sample()
+            if watched is None:
+                links = head.shown()
+                if not shown or shown[-1][1] != links:
+                    shown.append((t + config.step_s, links))
+                problems = sequencer.guard.observe(t + config.step_s, links)
+                if problems:
+                    # the guard takes the lights: clearance, then the fixed plan
+                    sequencer.take_over(t + config.step_s, problems[0].reason)
+                    watched = WatchedController(
+                        FixedTimeController(prepared.fixed_greens_s, tick_s=config.step_s),
+                        sequencer.guard,
+                    )
             if vision is not None:
                 vision.feed(t + config.step_s, sumo)
             if on_step is not None:
                 on_step(t + config.step_s, sumo)
-        result_metrics = metrics.finish(
-            passes=sum(sensor.totals.values()),
-            passes_per_lane=sensor.totals,
-            duration_s=n_steps * config.step_s,
-        )
+        end_s = prepared.begin_s + n_steps * config.step_s
+        totals = truth.totals
+        if ring_metrics is not None:
+            metrics: RunMetrics | TripMetrics = ring_metrics.finish(
+                passes=sum(totals.values()),
+                passes_per_lane=totals,
+                duration_s=n_steps * config.step_s,
+            )
     finally:
         sumo.close()
         if isinstance(events, JsonlEventLog):
             events.close()
         if vision is not None:
             vision.close()
+    if prepared.kind == "net":
+        before = passes_at_warmup or dict.fromkeys(totals, 0)
+        metrics = trip_metrics(
+            workdir / "tripinfo.xml",
+            measured_from_s=prepared.measured_from_s,
+            end_s=end_s,
+            stop_line_passes=sum(totals.values()) - sum(before.values()),
+        )
     wall = time.perf_counter() - started
-    transitions = [
-        (tr.t_s, tr.state.stage, tr.state.interval.value) for tr in sequencer.transitions
-    ]
+    if shown and not sequencer.transitions:
+        transitions = _transitions_from_links(shown, prepared)
+    else:
+        transitions = [
+            (tr.t_s, tr.state.stage, tr.state.interval.value) for tr in sequencer.transitions
+        ]
     plans = [p.to_dict() for p in getattr(controller, "history", [])]
+    guard = sequencer.guard
+    ring = prepared.ring
     return RunResult(
-        left=scenario.left,
-        right=scenario.right,
-        label=scenario.label,
+        label=prepared.name if ring is None else ring.label,
         config=config,
-        greens_s=tuple(greens),
-        metrics=result_metrics,
-        cycles=_cycles(transitions, n_steps * config.step_s),
+        greens_s=tuple(prepared.fixed_greens_s),
+        metrics=metrics,
+        cycles=_cycles(transitions, end_s),
         plans=plans,
         transitions=transitions,
         wall_s=wall,
-        guard_violations=sequencer.guard.violations,
-        vision=None if vision is None else _vision_summary(vision, result_metrics, wall),
-        guard_refusals=[r.to_dict() for r in sequencer.guard.refusals + sequencer.guard.faults],
+        guard_violations=guard.violations,
+        vision=None if vision is None else _vision_summary(vision, totals, wall),
+        guard_refusals=[r.to_dict() for r in guard.refusals + guard.faults],
+        left=None if ring is None else ring.left,
+        right=None if ring is None else ring.right,
+        kind=prepared.kind,
+        junction=_junction_summary(prepared),
+        controller_params=controller_params,
+        period_s=(prepared.begin_s, end_s),
     )
+
+
+def _video_prefix(prepared: Prepared) -> str:
+    if prepared.ring is not None:
+        return f"{prepared.ring.left}-{prepared.ring.right}_"
+    return f"{prepared.name}_"
+
+
+def _queue_m(prepared: Prepared) -> dict[str, float]:
+    return {v.lane_id: v.end_m - v.start_m for v in prepared.views if v.lane_id in prepared.lanes}
+
+
+def _virtual_loops(sumo: ModuleType, vision: VisionLoop, lanes: tuple[str, ...]) -> dict[str, str]:
+    """SUMO's actuated loops on our lanes, and a camera zone where each one lies: SUMO's logic
+    then reads the camera (its loops' time since detection is overridden every tick)."""
+    from signalsight.sim.vision_loop import loop_zones
+
+    loops: dict[str, str] = {}
+    distance: dict[str, float] = {}
+    for loop_id in sumo.inductionloop.getIDList():
+        lane = sumo.inductionloop.getLaneID(loop_id)
+        if lane in lanes:
+            loops[loop_id] = lane
+            distance[lane] = sumo.lane.getLength(lane) - sumo.inductionloop.getPosition(loop_id)
+    vision.sensor.add_zones(loop_zones(vision.rig, distance))
+    return loops
+
+
+def _junction_summary(prepared: Prepared) -> dict[str, Any]:
+    j = prepared.junction
+    return {
+        "tls_id": j.name,
+        "stages": [
+            {"green": s.green, "amber_s": s.amber_s, "all_red_s": s.all_red_s, "green_s": s.green_s}
+            for s in j.stages
+        ],
+        "lost_time_s": j.lost_time_s,
+        "lanes": list(prepared.lanes),
+    }

@@ -24,23 +24,43 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = [
+    "DRIVERS",
     "VEHICLE_LENGTH_M",
     "VEHICLE_MIN_GAP_M",
     "RingScenario",
     "VehiclePlacement",
     "max_vehicles_per_lane",
     "split_even",
+    "vtype_xml",
 ]
 
 VEHICLE_LENGTH_M = 4.643  # paper Sec. IV-A, Alfa Romeo Giulia
 VEHICLE_MIN_GAP_M = 2.5  # SUMO default minGap for passenger cars
 VEHICLE_TYPE_ID = "giulia"
 
-VTYPE_XML = (
-    f'<vType id="{VEHICLE_TYPE_ID}" vClass="passenger" carFollowModel="Krauss" '
-    f'length="{VEHICLE_LENGTH_M}" minGap="{VEHICLE_MIN_GAP_M}" accel="2.6" decel="4.5" '
-    'emergencyDecel="9.0" sigma="0" tau="1.0" speedFactor="1" speedDev="0" maxSpeed="50"/>'
-)
+# driver variants: (sigma, speedDev). "paper": identical, deterministic drivers (paper Sec. IV-A);
+# "sumo": SUMO's passenger defaults — random dawdling and a spread of desired speeds
+DRIVERS: dict[str, tuple[float, float]] = {"paper": (0.0, 0.0), "sumo": (0.5, 0.1)}
+
+
+def vtype_xml(drivers: str = "paper") -> str:
+    """The ring vehicle type for a driver variant (``paper`` or ``sumo``).
+
+    >>> 'sigma="0.5"' in vtype_xml("sumo"), 'speedDev="0"' in vtype_xml()
+    (True, True)
+    """
+    if drivers not in DRIVERS:
+        raise ValueError(f"--drivers must be one of {', '.join(DRIVERS)}, got {drivers!r}")
+    sigma, dev = DRIVERS[drivers]
+    return (
+        f'<vType id="{VEHICLE_TYPE_ID}" vClass="passenger" carFollowModel="Krauss" '
+        f'length="{VEHICLE_LENGTH_M}" minGap="{VEHICLE_MIN_GAP_M}" accel="2.6" decel="4.5" '
+        f'emergencyDecel="9.0" sigma="{sigma:g}" tau="1.0" speedFactor="1" speedDev="{dev:g}" '
+        'maxSpeed="50"/>'
+    )
+
+
+VTYPE_XML = vtype_xml("paper")
 
 
 def split_even(n: int) -> tuple[int, int]:
@@ -161,9 +181,9 @@ def place_vehicles(
     return placements
 
 
-def write_routes(placements: list[VehiclePlacement], path: Path) -> Path:
+def write_routes(placements: list[VehiclePlacement], path: Path, drivers: str = "paper") -> Path:
     """Write the vehicle type and the vehicles (each with its own looping route) as SUMO XML."""
-    lines = ["<routes>", f"  {VTYPE_XML}"]
+    lines = ["<routes>", f"  {vtype_xml(drivers)}"]
     for p in sorted(placements, key=lambda p: p.vehicle_id):
         lines.append(
             f'  <vehicle id="{p.vehicle_id}" type="{VEHICLE_TYPE_ID}" depart="0" '

@@ -1,18 +1,32 @@
-"""Sensors read from SUMO: the ground-truth stop-line counter.
+"""Sensors read from SUMO: the ground-truth stop-line counter and what it sees of each lane.
 
 The ground-truth sensor is the explicitly named truth sensor: it reads vehicle ids on each approach
-lane from SUMO and counts a vehicle when it leaves the lane across the stop line. The counting rule
-is a pure class (:class:`LaneExitCounter`) tested with step sequences.
+lane from SUMO and counts a vehicle when it leaves the lane across the stop line (not when it
+changes lane or ends its trip there). Where a controller needs them it also reports, per lane,
+the vehicles in view (the same stretch a camera sees) and the time since a vehicle was last over
+the lane's detection zone. The counting rule is a pure class (:class:`LaneExitCounter`) tested
+with step sequences.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from types import ModuleType
 
 from signalsight.traffic.measurements import Measurements, PendingCounts
 
-__all__ = ["GroundTruthSensor", "LaneExitCounter"]
+__all__ = ["GroundTruthSensor", "LaneExitCounter", "LaneView", "edge_of"]
+
+
+def edge_of(lane_id: str) -> str:
+    """The edge id of a SUMO lane id.
+
+    >>> edge_of("Lne_J_0"), edge_of(":J_3_1")
+    ('Lne_J', ':J_3')
+    """
+    return lane_id.rsplit("_", 1)[0]
 
 
 class LaneExitCounter:
@@ -20,7 +34,8 @@ class LaneExitCounter:
 
     On the ring a vehicle comes back to the same lane after a lap; it is then a new pass and is
     counted again, once per pass. A vehicle must be seen on the lane at least once to be counted, so
-    nothing is counted at the first update.
+    nothing is counted at the first update. ``crossed(lane, vehicle)`` may veto a departure that
+    did not cross the stop line (a lane change, a trip ending on the lane).
     """
 
     def __init__(self, lanes: Iterable[str]) -> None:
@@ -33,30 +48,60 @@ class LaneExitCounter:
         self._present: dict[str, frozenset[str]] = {lane: frozenset() for lane in self.lanes}
         self.total: dict[str, int] = dict.fromkeys(self.lanes, 0)
 
-    def update(self, on_lane: Mapping[str, Iterable[str]]) -> dict[str, int]:
+    def update(
+        self,
+        on_lane: Mapping[str, Iterable[str]],
+        crossed: Callable[[str, str], bool] | None = None,
+    ) -> dict[str, int]:
         """Take the vehicle ids now on each lane; return how many left each lane since last call."""
         counts: dict[str, int] = {}
         for lane in self.lanes:
             now = frozenset(on_lane.get(lane, ()))
-            left = len(self._present[lane] - now)
+            gone = self._present[lane] - now
+            left = len(gone) if crossed is None else sum(crossed(lane, v) for v in gone)
             counts[lane] = left
             self.total[lane] += left
             self._present[lane] = now
         return counts
 
 
+@dataclass(frozen=True)
+class LaneView:
+    """The stretch of a lane a camera sees, in metres along the lane from its start.
+
+    Attributes:
+        lane_id: SUMO lane id.
+        start_m: first position in view.
+        end_m: last position in view.
+        loop_m: position of the lane's detection zone (a virtual loop), if any.
+    """
+
+    lane_id: str
+    start_m: float
+    end_m: float
+    loop_m: float | None = None
+
+
 class GroundTruthSensor:
     """Stop-line counts straight from SUMO (the truth sensor).
 
     ``observe()`` must be called after every simulation step so that no vehicle is missed;
-    ``read(t_s)`` returns what was counted since the previous read.
+    ``read(t_s)`` returns what was counted since the previous read, with the queues of ``views``.
+
+    Args:
+        sumo: the libsumo module.
+        lanes: the approach lanes to count.
+        views: lanes whose vehicles in view (and, with ``loop_m``, detection gaps) to report.
     """
 
     name = "truth"
 
-    def __init__(self, sumo: ModuleType, lanes: Iterable[str]) -> None:
+    def __init__(
+        self, sumo: ModuleType, lanes: Iterable[str], views: Sequence[LaneView] = ()
+    ) -> None:
         self._sumo = sumo
         self._counter = LaneExitCounter(lanes)
+        self._views = tuple(views)
         self.reset()
 
     @property
@@ -70,12 +115,58 @@ class GroundTruthSensor:
     def reset(self) -> None:
         self._counter.reset()
         self._pending = PendingCounts(self._counter.lanes)
+        self._last_on_loop: dict[str, float] = {}
+        self._t_s = 0.0
 
-    def observe(self) -> None:
+    def _crossed(self, lane: str, vehicle: str) -> bool:
+        if vehicle in self._arrived:
+            return False  # its trip ended on the lane
+        try:
+            now = self._sumo.vehicle.getLaneID(vehicle)
+        except Exception:  # gone from the network between our reads
+            return False
+        return edge_of(now) != edge_of(lane)  # not a lane change on the same edge
+
+    def observe(self, t_s: float | None = None) -> None:
         lane_ids = self._sumo.lane.getLastStepVehicleIDs
-        counts = self._counter.update({lane: lane_ids(lane) for lane in self._counter.lanes})
+        self._arrived = frozenset(self._sumo.simulation.getArrivedIDList())
+        counts = self._counter.update(
+            {lane: lane_ids(lane) for lane in self._counter.lanes}, self._crossed
+        )
         for lane, c in counts.items():
             self._pending.add(lane, c)
+        if t_s is not None:
+            self._t_s = t_s
+            self._observe_loops(t_s)
+
+    def _observe_loops(self, t_s: float) -> None:
+        veh = self._sumo.vehicle
+        for view in self._views:
+            if view.loop_m is None:
+                continue
+            for vid in self._sumo.lane.getLastStepVehicleIDs(view.lane_id):
+                front = veh.getLanePosition(vid)
+                if front >= view.loop_m - 1e-9 and front - veh.getLength(vid) <= view.loop_m:
+                    self._last_on_loop[view.lane_id] = t_s
+                    break
+
+    def view(self, t_s: float) -> tuple[dict[str, int], dict[str, float]]:
+        """Vehicles in view per lane, and seconds since a vehicle was over each loop."""
+        queue: dict[str, int] = {}
+        gap: dict[str, float] = {}
+        veh = self._sumo.vehicle
+        for view in self._views:
+            ids = self._sumo.lane.getLastStepVehicleIDs(view.lane_id)
+            queue[view.lane_id] = sum(
+                view.start_m <= veh.getLanePosition(v) <= view.end_m for v in ids
+            )
+            if view.loop_m is not None:
+                last = self._last_on_loop.get(view.lane_id)
+                gap[view.lane_id] = math.inf if last is None else max(t_s - last, 0.0)
+        return queue, gap
 
     def read(self, t_s: float) -> Measurements:
-        return self._pending.take(t_s)
+        if not self._views:
+            return self._pending.take(t_s)
+        queue, gap = self.view(t_s)
+        return self._pending.take(t_s, queue_veh=queue, gap_s=gap)

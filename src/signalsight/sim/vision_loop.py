@@ -1,6 +1,7 @@
 """The paper's whole measurement chain on the simulated junction: cameras → pipeline → counts.
 
-:func:`build_vision` wires, for the two-ring map's junction: one rendered camera per approach
+:func:`build_vision` wires, for any junction (the two rings' or a SUMO net's traffic light): one
+rendered camera per approach
 (:class:`~signalsight.sim.camera_feed.SumoCameraFeed`, pixels only), one shared detector, a
 tracker and the paper's two-sector counter per camera (sectors from the camera's stop line), and
 the :class:`~signalsight.vision.sensor.VisionSensor` the controller reads. The feed is the run
@@ -9,22 +10,27 @@ loop's ``on_step`` hook; the sensor is the controller's sensor.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from signalsight.sim.camera_feed import SumoCameraFeed
 from signalsight.sim.cameras import CameraRig, build_camera_rig
-from signalsight.sim.network import JUNCTION_ID, TwoRingNetwork
-from signalsight.vision.camera import CameraIntrinsics
-from signalsight.vision.count import create_counter, sectors_for_lane
+from signalsight.vision.camera import CameraIntrinsics, LaneGeometry
+from signalsight.vision.count import create_counter, lane_strip_px, sectors_for_lane
 from signalsight.vision.detect.base import create_detector
 from signalsight.vision.pipeline import CameraPipeline, FrameResult, JunctionPipeline
-from signalsight.vision.sensor import CameraFrames, TimedDetector, VisionConfig, VisionSensor
+from signalsight.vision.sensor import (
+    CameraFrames,
+    TimedDetector,
+    ViewZone,
+    VisionConfig,
+    VisionSensor,
+)
 from signalsight.vision.track import create_tracker
 
-__all__ = ["AnnotatedVideos", "VisionLoop", "build_vision", "counting_accuracy"]
+__all__ = ["AnnotatedVideos", "VisionLoop", "build_vision", "counting_accuracy", "loop_zones"]
 
 
 @dataclass
@@ -94,39 +100,73 @@ class AnnotatedVideos:
 
 
 def build_vision(
-    network: TwoRingNetwork,
+    net_file: Path,
     config: VisionConfig,
     *,
+    junction_id: str | None = None,
+    lanes: Sequence[str] | None = None,
+    lane_names: dict[str, str] | None = None,
     seed: int = 0,
     video_dir: Path | None = None,
     video_prefix: str = "",
+    queue_m: Mapping[str, float] | None = None,
+    exit_m: Mapping[str, tuple[tuple[float, float], ...]] | None = None,
+    start_s: float = 0.0,
 ) -> VisionLoop:
-    """Cameras, detector, trackers, counters and the sensor for ``network``'s junction.
+    """Cameras, detector, trackers, counters and the sensor for a junction's approaches.
 
-    With ``video_dir`` the sensor also writes one annotated video per camera there.
+    Args:
+        net_file: the network.
+        config: cameras and pipeline.
+        junction_id: the node whose incoming lanes are watched (the rings), or ...
+        lanes: ... the approach lanes to watch (a traffic light's controlled lanes).
+        lane_names: lane id -> name of one-lane approaches (the rings' ``north`` ...).
+        seed: seeds colours, textures and noise.
+        video_dir: also write one annotated video per camera here.
+        queue_m: approach lane id -> metres upstream of its stop line whose vehicles the sensor
+            reports as the lane's queue.
+        exit_m: exit lane id -> its first stretch (shape points in driving order) whose vehicles
+            the sensor reports, where a camera sees all of it.
+        start_s: simulation time of the first frame.
     """
     rig = build_camera_rig(
-        network.net_file,
-        JUNCTION_ID,
+        net_file,
+        junction_id,
+        lanes=lanes,
         intrinsics=CameraIntrinsics(config.width_px, config.height_px),
-        lane_names={a.lane_id: a.name for a in network.approaches},
+        lane_names=lane_names,
     )
-    lane_of = {a.name: a.lane_id for a in network.approaches}
     try:
         inner = create_detector(config.backend, **dict(config.backend_options))
     except TypeError as exc:  # an option the backend's config does not have
         raise ValueError(f"detector backend {config.backend!r}: {exc}") from None
     detector = TimedDetector(inner)
     cameras = {}
-    for camera, lane in zip(rig.cameras, rig.lanes, strict=True):
-        counter = create_counter(sectors_for_lane(camera, lane, name=camera.name), config.counter)
+    counter_lanes: dict[str, str] = {}
+    zones: list[ViewZone] = []
+    for i, camera in enumerate(rig.cameras):
+        counted = rig.lanes_of(i)
+        margin = 0.6 if len(counted) == 1 else 0.0  # neighbouring lanes' sectors must not overlap
+        counters = []
+        for lane in counted:
+            sectors = sectors_for_lane(camera, lane, name=lane.name, lateral_margin_m=margin)
+            counters.append(create_counter(sectors, config.counter))
+            counter_lanes[lane.name] = lane.lane_id
+            if queue_m and lane.lane_id in queue_m:
+                poly = lane_strip_px(camera, lane, -queue_m[lane.lane_id], 0.0, n=9,
+                                     half_width_m=lane.width_m / 2 + margin)  # fmt: skip
+                zones.append(ViewZone(camera.name, lane.lane_id, tuple(poly), "queue"))
         tracker = create_tracker(config.tracker, fps=config.fps)
-        cameras[camera.name] = CameraPipeline(detector, tracker, [counter], name=camera.name)
+        cameras[camera.name] = CameraPipeline(detector, tracker, counters, name=camera.name)
+    for lane_id, shape in (exit_m or {}).items():
+        zone = _exit_zone(rig, lane_id, shape)
+        if zone is not None:
+            zones.append(zone)
     pipeline = JunctionPipeline(cameras)
     videos = None
     if video_dir is not None:
         videos = AnnotatedVideos(pipeline, Path(video_dir), config.fps, prefix=video_prefix)
-    sensor = VisionSensor(pipeline, {c.name: lane_of[c.name] for c in rig.cameras}, on_frame=videos)
+    sensor = VisionSensor(pipeline, counter_lanes, zones=zones, on_frame=videos)
     feed = SumoCameraFeed(
         rig,
         sensor.push,
@@ -134,8 +174,45 @@ def build_vision(
         fps=config.fps,
         seed=seed,
         jitter_seed=config.jitter_seed,
+        start_s=start_s,
     )
     return VisionLoop(config, rig, sensor, feed, videos)
+
+
+def _exit_zone(
+    rig: CameraRig, lane_id: str, shape: tuple[tuple[float, float], ...]
+) -> ViewZone | None:
+    """The first camera that sees all of an exit lane's first stretch, as a queue zone."""
+    lane = LaneGeometry(lane_id, shape, 3.2, lane_id)
+    for camera in rig.cameras:
+        try:
+            poly = lane_strip_px(camera, lane, -lane.length_m, 0.0, n=9)
+        except ValueError:
+            continue
+        k = camera.intrinsics
+        if all(0 <= x <= k.width_px and 0 <= y <= k.height_px for x, y in poly):
+            return ViewZone(camera.name, lane_id, tuple(poly), "queue")
+    return None
+
+
+def loop_zones(
+    rig: CameraRig, loops_m: Mapping[str, float], *, length_m: float = 6.0
+) -> list[ViewZone]:
+    """Virtual induction loops: per approach lane id, the image region of a ``length_m`` strip
+    centred ``loops_m[lane]`` metres upstream of its stop line (where SUMO's actuated logic put
+    its loop). A strip longer than a car's travel between frames (3.3 m at 60 km/h and 5 frames/s)
+    so that no car jumps it."""
+    zones = []
+    for i, camera in enumerate(rig.cameras):
+        for lane in rig.lanes_of(i):
+            d = loops_m.get(lane.lane_id)
+            if d is None:
+                continue
+            near = max(d - length_m / 2, 0.0)
+            far = min(near + length_m, lane.length_m)
+            poly = lane_strip_px(camera, lane, -far, -near, n=3)
+            zones.append(ViewZone(camera.name, lane.lane_id, tuple(poly), "loop"))
+    return zones
 
 
 def counting_accuracy(

@@ -62,6 +62,7 @@ __all__ = [
     "box_centres",
     "create_counter",
     "lane_sectors_from_mapping",
+    "lane_strip_px",
     "parse_lane_spec",
     "polygon_area_px2",
     "sectors_for_lane",
@@ -745,6 +746,43 @@ def _lane_point(lane: LaneGeometry, d_m: float) -> np.ndarray:
     return lane.stop_point_m + lane.end_direction * d_m
 
 
+def lane_strip_px(
+    camera: Camera,
+    lane: LaneGeometry,
+    d0_m: float,
+    d1_m: float,
+    *,
+    n: int = 5,
+    half_width_m: float | None = None,
+    centre_height_m: float = 0.7,
+) -> list[tuple[float, float]]:
+    """The image polygon of ``lane``'s strip from ``d0_m`` to ``d1_m`` past the stop line
+    (negative: upstream), ``half_width_m`` either side of its centre line (default: half the
+    lane), drawn ``centre_height_m`` above the road where box centres are.
+
+    Raises:
+        ValueError: a point of the strip is behind the camera.
+    """
+    half = lane.width_m / 2.0 if half_width_m is None else half_width_m
+    ds = np.linspace(d0_m, d1_m, n)
+    left, right = [], []
+    for d in ds:
+        p = _lane_point(lane, float(d))
+        step = 0.5
+        q = _lane_point(lane, float(d) + step) if d + step <= 0 or d > 0 else p
+        u = q - p
+        u = u / np.hypot(*u) if np.hypot(*u) > 1e-9 else lane.end_direction
+        n_left = np.array([-u[1], u[0]])
+        left.append(p + n_left * half)
+        right.append(p - n_left * half)
+    ring = np.array(left + right[::-1])
+    xyz = np.column_stack([ring, np.full(len(ring), centre_height_m)])
+    uv, depth = project_points(camera, xyz)
+    if np.any(depth <= 0.1):
+        raise ValueError(f"camera {camera.name!r}: lane {lane.name!r} strip is behind the camera")
+    return [(round(float(x), 2), round(float(y), 2)) for x, y in uv]
+
+
 def sectors_for_lane(
     camera: Camera,
     lane: LaneGeometry,
@@ -778,26 +816,15 @@ def sectors_for_lane(
     half = lane.width_m / 2.0 + lateral_margin_m
 
     def strip(d0: float, d1: float, n: int) -> list[tuple[float, float]]:
-        ds = np.linspace(d0, d1, n)
-        left, right = [], []
-        for d in ds:
-            p = _lane_point(lane, float(d))
-            step = 0.5
-            q = _lane_point(lane, float(d) + step) if d + step <= 0 or d > 0 else p
-            u = q - p
-            u = u / np.hypot(*u) if np.hypot(*u) > 1e-9 else lane.end_direction
-            n_left = np.array([-u[1], u[0]])
-            left.append(p + n_left * half)
-            right.append(p - n_left * half)
-        ring = np.array(left + right[::-1])
-        xyz = np.column_stack([ring, np.full(len(ring), centre_height_m)])
-        uv, depth = project_points(camera, xyz)
-        if np.any(depth <= 0.1):
+        try:
+            return lane_strip_px(
+                camera, lane, d0, d1, n=n, half_width_m=half, centre_height_m=centre_height_m
+            )
+        except ValueError:
             raise ValueError(
                 f"camera {camera.name!r}: expected the sectors of lane {lane.name!r} in front of "
                 f"the camera, got points behind it (shorten downstream_m={downstream_m})"
-            )
-        return [(round(float(x), 2), round(float(y), 2)) for x, y in uv]
+            ) from None
 
     s1 = strip(-upstream_m, border_m, 7)
     s2 = strip(border_m, border_m + downstream_m, 3)

@@ -17,7 +17,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,7 +29,14 @@ if TYPE_CHECKING:  # keep this module light: run configs import VisionConfig fro
     from signalsight.vision.detect.base import Detector
     from signalsight.vision.pipeline import FrameResult, JunctionPipeline
 
-__all__ = ["CameraFrames", "TimedDetector", "VisionConfig", "VisionSensor", "VisionTimings"]
+__all__ = [
+    "CameraFrames",
+    "TimedDetector",
+    "ViewZone",
+    "VisionConfig",
+    "VisionSensor",
+    "VisionTimings",
+]
 
 
 @dataclass(frozen=True)
@@ -95,6 +102,33 @@ class VisionConfig:
                 raise ValueError(f"{name} must be an integer >= 32 pixels, got {v!r}")
 
 
+@dataclass(frozen=True)
+class ViewZone:
+    """An image region of one camera that stands for a stretch of one lane.
+
+    Attributes:
+        camera: the camera's name.
+        lane_id: the lane it stands for (what ``read`` reports it under).
+        polygon_px: the region, in the image (box centres inside it are on the stretch).
+        kind: ``"queue"`` — count the vehicles in it (``Measurements.queue_veh``); ``"loop"`` —
+            a virtual induction loop: the time since a vehicle was last in it
+            (``Measurements.gap_s``).
+    """
+
+    camera: str
+    lane_id: str
+    polygon_px: tuple[tuple[float, float], ...]
+    kind: str = "queue"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("queue", "loop"):
+            raise ValueError(f"a view zone is 'queue' or 'loop', got {self.kind!r}")
+        if len(self.polygon_px) < 3:
+            raise ValueError(
+                f"zone of lane {self.lane_id!r}: expected a polygon, got {self.polygon_px}"
+            )
+
+
 @dataclass
 class VisionTimings:
     """Wall seconds per stage, summed over a run (the feed adds ``render_s``)."""
@@ -142,7 +176,10 @@ class VisionSensor:
 
     Args:
         pipeline: the junction's :class:`~signalsight.vision.pipeline.JunctionPipeline`.
-        camera_lanes: camera name → the approach lane id it counts (what ``read`` reports).
+        lanes: counter (lane) name → the approach lane id it counts (what ``read`` reports); a
+            camera with one counter may name it after itself (the paper's rings).
+        zones: image regions whose vehicles (queues) or last vehicle (virtual loops) ``read``
+            also reports.
         on_frame: optional observer called with each frame and the pipeline's per-camera results
             (the annotated-video writer); it cannot change the counts.
     """
@@ -152,21 +189,34 @@ class VisionSensor:
     def __init__(
         self,
         pipeline: JunctionPipeline,
-        camera_lanes: Mapping[str, str],
+        lanes: Mapping[str, str],
         *,
+        zones: Sequence[ViewZone] = (),
         on_frame: FrameObserver | None = None,
     ) -> None:
-        if not camera_lanes:
-            raise ValueError("expected at least one camera -> lane mapping, got none")
+        if not lanes:
+            raise ValueError("expected at least one counter -> lane mapping, got none")
         self.pipeline = pipeline
-        self.camera_lanes = dict(camera_lanes)
+        self.counter_lanes = dict(lanes)
         self.on_frame = on_frame
         self.timings = VisionTimings()
+        self._zones: list[tuple[ViewZone, Any]] = []
+        self.add_zones(zones)
         self.reset()
 
     @property
     def lanes(self) -> tuple[str, ...]:
-        return tuple(self.camera_lanes.values())
+        return tuple(dict.fromkeys(self.counter_lanes.values()))
+
+    def add_zones(self, zones: Sequence[ViewZone]) -> None:
+        """Watch more image regions (e.g. virtual loops placed where SUMO's detectors are)."""
+        from matplotlib.path import Path as PolygonPath
+
+        cameras = getattr(self.pipeline, "cameras", None)
+        for z in zones:
+            if cameras is not None and z.camera not in cameras:
+                raise ValueError(f"zone of lane {z.lane_id!r} names unknown camera {z.camera!r}")
+            self._zones.append((z, PolygonPath(np.asarray(z.polygon_px, dtype=float))))
 
     @property
     def totals(self) -> dict[str, int]:
@@ -178,16 +228,17 @@ class VisionSensor:
             reset()
         self._pending = PendingCounts(self.lanes)
         self._last_frame_s: float | None = None
+        self._queue: dict[str, int] = {}
+        self._last_on_loop: dict[str, float] = {}
 
     def push(self, frames: CameraFrames) -> None:
         """Run one instant's frames through the pipeline and add the crossings they show."""
         if not isinstance(frames, CameraFrames):
             raise TypeError(f"VisionSensor takes CameraFrames (pixels only), got {type(frames)}")
-        unknown = [n for n in frames.names if n not in self.camera_lanes]
+        known = getattr(self.pipeline, "cameras", None) or self.counter_lanes
+        unknown = [n for n in frames.names if n not in known]
         if unknown:
-            raise ValueError(
-                f"frames from unknown camera(s) {unknown}: expected {sorted(self.camera_lanes)}"
-            )
+            raise ValueError(f"frames from unknown camera(s) {unknown}: expected {sorted(known)}")
         if self._last_frame_s is not None and frames.t_s < self._last_frame_s:
             raise ValueError(
                 f"frame timestamps must not go backwards, got {frames.t_s} s after "
@@ -204,12 +255,41 @@ class VisionSensor:
         self.timings.detect_s += detect
         self.timings.track_count_s += time.perf_counter() - started - detect
         for name in frames.names:  # a merged box's crossing counts its vehicles
-            self._pending.add(self.camera_lanes[name], sum(results[name].counts().values()))
+            for counter, n in results[name].counts().items():
+                lane = self.counter_lanes.get(counter)
+                if lane is None:
+                    raise ValueError(f"camera {name!r}: counter {counter!r} has no lane")
+                self._pending.add(lane, n)
+        if self._zones:
+            self._watch_zones(frames, results)
         if self.on_frame is not None:
             self.on_frame(frames, results)
 
     def _detect_s(self) -> float:
         return float(getattr(self.pipeline.detector, "busy_s", 0.0))
 
+    def _watch_zones(self, frames: CameraFrames, results: Mapping[str, FrameResult]) -> None:
+        from signalsight.vision.count import box_centres
+
+        centres = {n: box_centres(results[n].detections) for n in frames.names}
+        queue: dict[str, int] = {}
+        for zone, path in self._zones:
+            pts = centres.get(zone.camera)
+            inside = int(path.contains_points(pts).sum()) if pts is not None and len(pts) else 0
+            if zone.kind == "queue":
+                queue[zone.lane_id] = queue.get(zone.lane_id, 0) + inside
+            elif inside:
+                self._last_on_loop[zone.lane_id] = frames.t_s
+        self._queue = queue
+
     def read(self, t_s: float) -> Measurements:
-        return self._pending.take(t_s)
+        if not self._zones:
+            return self._pending.take(t_s)
+        gap = {
+            z.lane_id: max(t_s - self._last_on_loop[z.lane_id], 0.0)
+            if z.lane_id in self._last_on_loop
+            else math.inf
+            for z, _ in self._zones
+            if z.kind == "loop"
+        }
+        return self._pending.take(t_s, queue_veh=dict(self._queue), gap_s=gap)

@@ -1,0 +1,232 @@
+"""Every controller by name: what it is, what it needs, and how it is built for a junction.
+
+``--controller NAME`` and the help texts come from :data:`CONTROLLERS`. Each entry has a *kind*:
+``baseline`` (what practitioners run: fixed-time plans, SUMO's actuated and delay-based logics,
+max-pressure) or ``paper`` (the paper's smart controller). Controllers we write are built by a
+factory from a :class:`ControllerContext`; SUMO's own logics have ``sumo_logic`` set and are run
+by SUMO (see :mod:`signalsight.sim.programs`), the guard checking what they show.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from signalsight.control.controllers import (
+    Controller,
+    FixedTimeController,
+    MaxPressureConfig,
+    MaxPressureController,
+    WebsterConfig,
+    WebsterController,
+)
+from signalsight.control.eventlog import NULL_LOG, EventLog
+from signalsight.control.junction import GREEN_CHARS, Junction
+from signalsight.control.timing import TimingRules
+from signalsight.sim.programs import ActuatedParams, DelayBasedParams
+
+__all__ = [
+    "CONTROLLERS",
+    "ControllerContext",
+    "ControllerSpec",
+    "controller_help",
+    "controller_names",
+    "get_controller",
+]
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a controller factory may use: the junction and the run's settings, no simulator.
+
+    Attributes:
+        junction: stages, clearances, conflicts, lanes.
+        rules: green and cycle bounds.
+        fixed_greens_s: the scenario's fixed plan (the paper's Tables III/IV on the rings, the
+            junction's own program elsewhere).
+        demand_greens_s: one Webster plan from the scenario's demand.
+        qmax_veh_h: saturation flow of one lane.
+        formula: the smart controller's cycle formula.
+        tick_s: the control tick.
+        log: the run's event log.
+        options: the controller's own options (``--controller-option KEY=VALUE``).
+    """
+
+    junction: Junction
+    rules: TimingRules
+    fixed_greens_s: tuple[float, ...]
+    demand_greens_s: tuple[float, ...]
+    qmax_veh_h: float
+    formula: str = "paper"
+    tick_s: float = 0.2
+    log: EventLog = NULL_LOG
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller of the registry.
+
+    Attributes:
+        name: what ``--controller`` takes.
+        kind: ``baseline`` or ``paper``.
+        description: one line for ``--help`` and the README.
+        make: builds our controller (``None`` for SUMO's logics).
+        sumo_logic: ``actuated`` or ``delay_based``: SUMO runs the junction's stages with it.
+        needs_queues: reads ``Measurements.queue_veh``.
+        camera_input: what it reads under ``--sensor vision``; ``None``: it cannot take camera
+            input (SUMO's delay-based logic reads its own lane-area detectors).
+        options: the options it takes, with defaults.
+    """
+
+    name: str
+    kind: str
+    description: str
+    make: Callable[[ControllerContext], Controller] | None = None
+    sumo_logic: str | None = None
+    needs_queues: bool = False
+    camera_input: str | None = "stop-line counts"
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def params(self, options: Mapping[str, Any]) -> ActuatedParams | DelayBasedParams:
+        """SUMO parameters of a SUMO logic from ``options``."""
+        unknown = sorted(set(options) - set(self.options))
+        if unknown:
+            raise ValueError(
+                f"controller {self.name!r} has no option {unknown[0]!r}: expected one of "
+                f"{', '.join(self.options) or 'none'}"
+            )
+        merged = {**self.options, **options}
+        if self.sumo_logic == "actuated":
+            return ActuatedParams(**merged)
+        return DelayBasedParams(**merged)
+
+
+def _fixed(ctx: ControllerContext) -> Controller:
+    _no_options("fixed", ctx)
+    return FixedTimeController(ctx.fixed_greens_s, tick_s=ctx.tick_s)
+
+
+def _webster_fixed(ctx: ControllerContext) -> Controller:
+    _no_options("webster-fixed", ctx)
+    return FixedTimeController(ctx.demand_greens_s, tick_s=ctx.tick_s)
+
+
+def _smart(ctx: ControllerContext) -> Controller:
+    _no_options("smart", ctx)
+    j = ctx.junction
+    roads = tuple(j.critical_lanes(k) for k in range(j.n_stages))
+    return WebsterController(
+        WebsterConfig(
+            roads=roads,
+            initial_greens_s=ctx.fixed_greens_s,
+            qmax_veh_h=ctx.qmax_veh_h,
+            formula=ctx.formula,
+            rules=ctx.rules,
+            lost_time_s=j.lost_time_s,
+            lane_shares=j.stage_shares(),
+        ),
+        tick_s=ctx.tick_s,
+        log=ctx.log,
+    )
+
+
+def stage_movements(junction: Junction) -> tuple[tuple[tuple[str, str], ...], ...]:
+    """Per stage, the ``(incoming, outgoing)`` lane pairs of its green links."""
+    out = []
+    for stage in junction.stages:
+        pairs = [
+            (a, b)
+            for c, a, b in zip(
+                stage.green, junction.link_lanes, junction.link_out_lanes, strict=True
+            )
+            if c in GREEN_CHARS and a
+        ]
+        out.append(tuple(dict.fromkeys(pairs)))
+    return tuple(out)
+
+
+def _max_pressure(ctx: ControllerContext) -> Controller:
+    unknown = sorted(set(ctx.options) - {"hold_s"})
+    if unknown:
+        raise ValueError(f"controller 'max-pressure' has no option {unknown[0]!r}: expected hold_s")
+    hold = float(ctx.options.get("hold_s", ctx.rules.min_green_s))
+    return MaxPressureController(MaxPressureConfig(stage_movements(ctx.junction), hold_s=hold))
+
+
+def _no_options(name: str, ctx: ControllerContext) -> None:
+    if ctx.options:
+        raise ValueError(f"controller {name!r} takes no options, got {sorted(ctx.options)}")
+
+
+CONTROLLERS: dict[str, ControllerSpec] = {
+    spec.name: spec
+    for spec in (
+        ControllerSpec(
+            "fixed",
+            "baseline",
+            "fixed-time: the paper's Tables III/IV on the rings, the junction's own program "
+            "elsewhere",
+            make=_fixed,
+            camera_input="nothing",
+        ),
+        ControllerSpec(
+            "webster-fixed",
+            "baseline",
+            "one Webster (1958) plan from the scenario's demand, held for the whole run",
+            make=_webster_fixed,
+            camera_input="nothing",
+        ),
+        ControllerSpec(
+            "smart",
+            "paper",
+            "the paper's adaptive Webster: flows over each stage's amber-to-green window",
+            make=_smart,
+        ),
+        ControllerSpec(
+            "actuated",
+            "baseline",
+            "SUMO's gap-based actuated logic on the junction's stages (cameras: virtual loops)",
+            sumo_logic="actuated",
+            camera_input="virtual loops",
+            options={"max_gap_s": 3.0, "detector_gap_s": 2.0, "passing_time_s": 1.9},
+        ),
+        ControllerSpec(
+            "delay-based",
+            "baseline",
+            "SUMO's delay_based logic on the junction's stages (its own lane-area detectors)",
+            sumo_logic="delay_based",
+            camera_input=None,
+            options={"detector_range_m": 100.0, "min_time_loss_s": 1.0},
+        ),
+        ControllerSpec(
+            "max-pressure",
+            "baseline",
+            "Varaiya's max-pressure on the vehicles in view (80 m) of each approach and exit lane",
+            make=_max_pressure,
+            needs_queues=True,
+            camera_input="vehicles in view",
+        ),
+    )
+}
+
+
+def controller_names() -> tuple[str, ...]:
+    return tuple(CONTROLLERS)
+
+
+def get_controller(name: str) -> ControllerSpec:
+    """The registry entry of ``name``.
+
+    Raises:
+        ValueError: an unknown name (the message lists the known ones).
+    """
+    spec = CONTROLLERS.get(name)
+    if spec is None:
+        raise ValueError(f"unknown controller {name!r}: expected one of {', '.join(CONTROLLERS)}")
+    return spec
+
+
+def controller_help() -> str:
+    return "; ".join(f"'{s.name}' ({s.kind}): {s.description}" for s in CONTROLLERS.values())
