@@ -164,6 +164,19 @@ def reproduce(
     detector_option: DetectorOptionOpt = None,
     condition: ConditionOpt = "day",
     video: VideoOpt = None,
+    controllers: Annotated[
+        str,
+        typer.Option(
+            "--controllers",
+            help="Also run these controllers (comma-separated, truth sensor) on every group and "
+            "print their SUMO time loss per pass beside fixed and smart, e.g. "
+            "actuated,delay-based,max-pressure,webster-fixed.",
+        ),
+    ] = "",
+    drivers: Annotated[
+        str,
+        typer.Option("--drivers", help="'paper' (identical drivers) or 'sumo' (random ones)."),
+    ] = "paper",
     as_json: JsonOpt = False,
 ) -> None:
     """Run the paper's experiments 1 and 2 (7 groups x fixed / smart) and print Tables V-VIII.
@@ -189,6 +202,11 @@ def reproduce(
     if sensor not in ("both", "truth", "vision"):
         raise ValueError(f"--sensor must be 'both', 'truth' or 'vision', got {sensor!r}")
     qmax_veh_h, source = parse_qmax(qmax)
+    from signalsight.sim.controllers import get_controller
+
+    extra = tuple(c.strip() for c in controllers.split(",") if c.strip())
+    for name in extra:
+        get_controller(name)
     base = RunConfig(
         duration_s=duration,
         seed=seed,
@@ -197,6 +215,7 @@ def reproduce(
         formula=formula,
         vision=_vision_config(backend, detector_option, condition),
         video_dir=None if video is None else str(video),
+        drivers=drivers,
     )
     sensors = ("truth", "vision") if sensor == "both" else (sensor,)
     with _progress() as progress:
@@ -211,7 +230,12 @@ def reproduce(
             )
 
         rep = run_reproduction(
-            base=base, experiments=experiments, workers=jobs, progress=on_done, sensors=sensors
+            base=base,
+            experiments=experiments,
+            workers=jobs,
+            progress=on_done,
+            sensors=sensors,
+            controllers=extra,
         )
         progress.update(task, description="simulated")
     if out is not None:
@@ -229,6 +253,11 @@ def reproduce(
     console.width = max(console.width, 118)  # Tables VII/VIII have ten columns
     for table in rich_tables(rep.rows):
         console.print(table)
+    if extra:
+        from signalsight.experiments.report import controller_rich_table
+
+        title = "SUMO time loss per junction pass (s), every controller (smart: its sensor)"
+        console.print(controller_rich_table(rep.rows, title))
     console.print(
         f"q_max {rep.qmax_veh_h:.0f} veh/h ({rep.qmax_source}); smart cycle formula "
         f"'{rep.formula}'; {rep.duration_s:.0f} s per run; seed {rep.seed}. "
@@ -239,7 +268,7 @@ def reproduce(
 
 
 def _run_label(config: Any) -> str:
-    return "fixed" if config.controller == "fixed" else f"smart ({config.sensor})"
+    return "fixed" if config.controller == "fixed" else f"{config.controller} ({config.sensor})"
 
 
 def _print_vision_costs(console: Console, rows: list[dict[str, Any]]) -> None:
@@ -415,10 +444,19 @@ def simulate(
     from signalsight.sim.runner import RunConfig
 
     choice = scenario_from_options(
-        group=group, left=left, right=right, sumocfg=sumocfg, net=net, routes=routes or (),
-        additional=additional or (), tls=tls, begin=begin, end=end, warmup=warmup,
+        group=group,
+        left=left,
+        right=right,
+        sumocfg=sumocfg,
+        net=net,
+        routes=routes or (),
+        additional=additional or (),
+        tls=tls,
+        begin=begin,
+        end=end,
+        warmup=warmup,
         duration=duration,
-    )  # fmt: skip
+    )
     if not choice.is_ring and drivers != "paper":
         raise ValueError("--drivers applies to the rings only; a net's drivers are its vTypes")
     fixed = _parse_greens(greens) or (choice.group.fixed_greens_s if choice.group else None)
@@ -464,7 +502,9 @@ def simulate(
         )
         err.print(f"wrote {path}")
     if as_json:
-        sys.stdout.write(json.dumps(row, indent=2) + "\n")
+        from signalsight.provenance import provenance
+
+        sys.stdout.write(json.dumps({**row, "provenance": provenance()}, indent=2) + "\n")
         return
     _print_row(row, choice.is_ring)
 
@@ -539,7 +579,7 @@ app.add_typer(log_app, name="log")
 
 
 def _register_commands() -> None:
-    from signalsight.experiments import counting, detection, safety
+    from signalsight.experiments import counting, detection, junctions, safety
     from signalsight.experiments.calibrate import calibrate_command
     from signalsight.experiments.render import render_command
 
@@ -548,6 +588,7 @@ def _register_commands() -> None:
     detection.register(evaluate_app=evaluate_app, bench_app=bench_app)
     counting.register(app=app, evaluate_app=evaluate_app)
     safety.register(log_app=log_app)
+    junctions.register(app=app)
 
 
 _register_commands()

@@ -3,8 +3,14 @@ import itertools
 import pytest
 from numpy.testing import assert_allclose
 
-from signalsight.control.controllers import FixedTimeController, WebsterConfig, WebsterController
-from signalsight.control.signal import SignalSequencer
+from signalsight.control.controllers import (
+    FixedTimeController,
+    MaxPressureConfig,
+    MaxPressureController,
+    WebsterConfig,
+    WebsterController,
+)
+from signalsight.control.signal import HOLD, Decision, Interval, SignalSequencer, SignalState
 from signalsight.control.timing import TimingRules
 from signalsight.traffic.measurements import Measurements
 from signalsight.traffic.webster import plan_greens
@@ -100,3 +106,60 @@ def test_webster_config_validates():
         WebsterConfig(ROADS, (10.0,))
     with pytest.raises(ValueError, match="maximum flow"):
         WebsterConfig(ROADS, (10.0, 10.0), qmax_veh_h=0.0)
+
+
+# -- max-pressure ---------------------------------------------------------------------------
+
+MOVES = ((("n", "s_out"), ("s", "n_out")), (("e", "w_out"),), (("w", "e_out"),))
+
+
+@pytest.mark.parametrize(
+    ("elapsed_s", "queues", "expected"),
+    [
+        pytest.param(2.0, {"e": 9}, Decision(False, 1), id="held-before-hold-time"),
+        pytest.param(6.0, {"e": 9, "n": 2}, Decision(True, 1), id="switches-to-the-highest"),
+        pytest.param(6.0, {"n": 5, "e": 3, "w": 4}, Decision(False, 2), id="keeps-a-leader"),
+        pytest.param(6.0, {"e": 4, "w_out": 4, "w": 3}, Decision(True, 2), id="downstream-counts"),
+        pytest.param(6.0, {}, Decision(False, 1), id="no-pressure-anywhere"),
+    ],
+)
+def test_max_pressure_step(elapsed_s, queues, expected):
+    ctl = MaxPressureController(MaxPressureConfig(MOVES, hold_s=5.0))
+    state = SignalState(0, Interval.GREEN, 0.0)
+    m = Measurements(elapsed_s, elapsed_s - 0.2, {}, queue_veh=queues)
+    assert ctl.decide(elapsed_s, m, state) == expected
+    assert ctl.decide(elapsed_s, m, SignalState(0, Interval.AMBER, 0.0)) == HOLD
+
+
+def test_max_pressure_config_validates():
+    with pytest.raises(ValueError, match="lanes of each of >= 2 stages"):
+        MaxPressureConfig((MOVES[0],))
+    with pytest.raises(ValueError, match="hold_s"):
+        MaxPressureConfig(MOVES, hold_s=-1.0)
+
+
+def test_sequencer_serves_the_stage_a_controller_names():
+    class Skip:
+        name = "skip"
+
+        def decide(self, t_s, m, state):
+            return Decision(True, 2) if state.stage == 0 else Decision(True, 0)
+
+        def reset(self):
+            pass
+
+    from signalsight.control.guard import GuardConfig
+    from signalsight.control.junction import ConflictMatrix, Junction, Stage
+
+    three = Junction(
+        tuple(Stage(s, 3.0, 1.0) for s in ("Grr", "rGr", "rrG")), ConflictMatrix.all_conflicting(3)
+    )
+    seq = SignalSequencer(
+        NullHead(), TimingRules(amber_s=3.0, all_red_s=1.0, n_phases=3), GuardConfig(three)
+    )
+    state = seq.start(0.0)
+    for k in range(1, 60):
+        state = seq.step(float(k), Skip().decide(k, None, state))
+    order = [tr.state.stage for tr in seq.transitions if tr.state.interval is Interval.GREEN]
+    assert order[:5] == [0, 2, 0, 2, 0]
+    assert seq.guard.violations == 0

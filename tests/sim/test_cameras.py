@@ -83,3 +83,63 @@ def test_recorder_as_on_step_of_a_short_sumo_run(network, rig):
     log = recorder.logs["north"]
     assert len(log.frames) == 30
     assert any(f.objects for f in log.frames)
+
+
+# -- any junction: one camera per approach edge, every lane in view ------------------------------
+
+
+@pytest.fixture(scope="module")
+def four_arm(tmp_path_factory):
+    from signalsight.sim.fourarm import build_four_arm
+
+    return build_four_arm(tmp_path_factory.mktemp("four_arm"))
+
+
+@pytest.mark.sumo
+def test_a_camera_per_approach_sees_both_lanes_with_separate_sectors(four_arm):
+    from signalsight.sim.junction import read_junction
+    from signalsight.vision.count import _overlap_px2, polygon_area_px2, sectors_for_lane
+
+    j = read_junction(four_arm.net_file)
+    rig = build_camera_rig(four_arm.net_file, lanes=j.lanes)
+    assert [c.name for c in rig.cameras] == ["north", "east", "south", "west"]
+    for i, camera in enumerate(rig.cameras):
+        lanes = rig.lanes_of(i)
+        assert [lane.lane_id[-1] for lane in lanes] == ["0", "1"]
+        a, b = (sectors_for_lane(camera, lane, lateral_margin_m=0.0) for lane in lanes)
+        # neighbouring lanes' sectors touch but do not overlap: a car is counted in one lane
+        overlap = _overlap_px2(a.sector1_px, b.sector1_px)
+        assert overlap < 0.05 * polygon_area_px2(a.sector1_px)
+
+
+@pytest.mark.sumo
+def test_an_approach_shorter_than_the_view_joins_its_upstream_lanes(tmp_path):
+    import subprocess
+
+    from signalsight.sim.cameras import lane_geometries
+    from signalsight.sim.network import sumo_binary
+
+    nod = tmp_path / "short.nod.xml"
+    nod.write_text(
+        '<nodes><node id="S" x="0" y="-300"/><node id="M" x="0" y="-20"/>'
+        '<node id="C" x="0" y="0" type="traffic_light"/><node id="N" x="0" y="300"/>'
+        '<node id="W" x="-300" y="0"/><node id="E" x="300" y="0"/></nodes>'
+    )
+    edg = tmp_path / "short.edg.xml"
+    edges = [("S", "M"), ("M", "C"), ("C", "N"), ("W", "C"), ("C", "E")]
+    edg.write_text(
+        "<edges>"
+        + "".join(f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1"/>' for a, b in edges)
+        + "</edges>"
+    )
+    net = tmp_path / "short.net.xml"
+    subprocess.run(
+        [sumo_binary("netconvert"), "-n", str(nod), "-e", str(edg), "-o", str(net)],
+        check=True,
+        capture_output=True,
+    )
+    (lane,) = lane_geometries(net, ["MC_0"], need_m=81.0)
+    assert lane.length_m >= 81.0
+    assert lane.name == "south"
+    rig = build_camera_rig(net, lanes=["MC_0", "WC_0"])
+    assert [c.name for c in rig.cameras] == ["south", "west"]

@@ -37,3 +37,12 @@ def test_lanes_are_counted_separately():
 def test_counter_needs_lanes():
     with pytest.raises(ValueError, match="at least one lane"):
         LaneExitCounter([])
+
+
+def test_a_lane_change_or_a_trip_end_is_not_a_stop_line_pass():
+    c = LaneExitCounter(["a_0"])
+    c.update({"a_0": ["1", "2", "3"]})
+    # 1 crossed, 2 changed lane on the same edge, 3 ended its trip on the lane
+    stayed = {"2", "3"}
+    counts = c.update({"a_0": []}, crossed=lambda lane, v: v not in stayed)
+    assert counts == {"a_0": 1} and c.total == {"a_0": 1}

@@ -8,7 +8,13 @@ from typing import Any
 
 from rich.table import Table
 
-__all__ = ["change_pct", "markdown_tables", "performance_figures", "rich_tables"]
+__all__ = [
+    "change_pct",
+    "controller_table",
+    "markdown_tables",
+    "performance_figures",
+    "rich_tables",
+]
 
 TABLE_TITLES = {
     (1, "speed"): "Table V — average speed, experiment 1 (km/h)",
@@ -44,7 +50,7 @@ def _groups(rows: Sequence[dict[str, Any]], experiment: int) -> list[dict[str, d
     """Per group of ``experiment`` (paper order): its rows by run kind (fixed, truth, vision)."""
     by_group: dict[str, dict[str, dict[str, Any]]] = {}
     for r in rows:
-        if r["experiment"] != experiment:
+        if r["experiment"] != experiment or r["controller"] not in ("fixed", "smart"):
             continue
         by_group.setdefault(r["group"], {})[_kind(r)] = r
     return [g for g in by_group.values() if "fixed" in g and len(g) > 1]
@@ -130,6 +136,43 @@ def markdown_tables(rows: Sequence[dict[str, Any]]) -> str:
         parts.extend("| " + " | ".join(line) + " |" for line in body)
         parts.append("")
     return "\n".join(parts)
+
+
+def controller_table(
+    rows: Sequence[dict[str, Any]], field: str = "sumo_time_loss_per_pass_s"
+) -> tuple[list[str], list[list[str]]]:
+    """Every controller's ``field`` per group (paper order), the best of each group in bold
+    (``**x**``); smart with its sensor in the column name."""
+    columns: list[str] = []
+    by_group: dict[str, dict[str, float]] = {}
+    for r in rows:
+        name = r["controller"] if r["controller"] != "smart" else f"smart ({r.get('sensor')})"
+        if name not in columns:
+            columns.append(name)
+        by_group.setdefault(r["group"], {})[name] = r[field]
+    body = []
+    for group, values in by_group.items():
+        best = min(values.values())
+        body.append(
+            [group]
+            + [
+                "—"
+                if c not in values
+                else (f"**{values[c]:.2f}**" if values[c] == best else f"{values[c]:.2f}")
+                for c in columns
+            ]
+        )
+    return ["group", *columns], body
+
+
+def controller_rich_table(rows: Sequence[dict[str, Any]], title: str) -> Table:
+    header, body = controller_table(rows)
+    t = Table(title=title, title_justify="left")
+    for i, h in enumerate(header):
+        t.add_column(h, justify="left" if i == 0 else "right")
+    for line in body:
+        t.add_row(*(cell.replace("**", "") for cell in line))
+    return t
 
 
 def performance_figures(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:

@@ -156,10 +156,12 @@ def reproduce(
     network: TwoRingNetwork | None = None,
     progress: Callable[[int, int, Job], None] | None = None,
     sensors: Sequence[str] = ("truth",),
+    controllers: Sequence[str] = (),
 ) -> Reproduction:
     """Run the paper's groups under fixed-time control and under smart control with each of
     ``sensors`` (``truth``, ``vision``); rows in the paper's table order (fixed, then smart by
-    sensor)."""
+    sensor), then one row per group for each of ``controllers`` (other registry names) with the
+    truth sensor."""
     started = time.perf_counter()
     net = network or build_two_ring_network()
     groups = [g for g in paper_groups() if g.experiment in experiments]
@@ -171,6 +173,13 @@ def reproduce(
         for sensor in sensors:
             smart = replace(fixed, controller="smart", sensor=sensor)
             plan.append((g, Job(scenario, smart)))
+    for g in groups:
+        scenario = RingScenario(g.left, g.right, label=g.group)
+        for name in controllers:
+            if name in ("fixed", "smart"):
+                continue
+            cfg = replace(base, controller=name, sensor="truth", fixed_greens_s=g.fixed_greens_s)
+            plan.append((g, Job(scenario, cfg)))
     # the long runs first, so that the pool's last minutes are not one vision run alone
     ordered = sorted((job for _, job in plan), key=lambda j: j.config.sensor != "vision")
     results = run_jobs(ordered, net, workers=workers, progress=progress)

@@ -84,12 +84,15 @@ def scenario_from_options(
     ring_given = group is not None or left is not None or right is not None
     net_given = sumocfg is not None or net is not None
     if ring_given and net_given:
-        raise ValueError("give either a ring scenario (--group, --left/--right) or a SUMO net "
-                         "(--sumocfg, --net), not both")  # fmt: skip
+        raise ValueError(
+            "give either a ring scenario (--group, --left/--right) or a SUMO net "
+            "(--sumocfg, --net), not both"
+        )
     if not net_given:
         if routes or additional or tls is not None or begin is not None or end is not None:
-            raise ValueError("--routes, --additional, --tls, --begin and --end need --net or "
-                             "--sumocfg")  # fmt: skip
+            raise ValueError(
+                "--routes, --additional, --tls, --begin and --end need --net or --sumocfg"
+            )
         paper_group = None
         if group is not None:
             paper_group = find_group(group)

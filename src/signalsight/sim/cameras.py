@@ -325,8 +325,14 @@ class CameraRig:
 
 
 # tried in order until the approach fits the picture: (setback m, lateral m, hfov deg)
-_PLACEMENTS = ((16.0, 4.0, 60.0), (24.0, 4.0, 60.0), (20.0, 6.0, 75.0), (30.0, 6.0, 75.0),
-               (26.0, 8.0, 90.0), (40.0, 8.0, 90.0))  # fmt: skip
+_PLACEMENTS = (
+    (16.0, 4.0, 60.0),
+    (24.0, 4.0, 60.0),
+    (20.0, 6.0, 75.0),
+    (30.0, 6.0, 75.0),
+    (26.0, 8.0, 90.0),
+    (40.0, 8.0, 90.0),
+)
 
 
 def _place(
@@ -415,10 +421,11 @@ def build_camera_rig(
             approach = LaneGeometry(name, approach.shape_xy_m, approach.width_m, approach.lane_id)
         if len(edge_lanes) > 1:
             edge_lanes = [
-                LaneGeometry(f"{name}_{g.lane_id.rsplit('_', 1)[1]}", g.shape_xy_m, g.width_m,
-                             g.lane_id)
+                LaneGeometry(
+                    f"{name}_{g.lane_id.rsplit('_', 1)[1]}", g.shape_xy_m, g.width_m, g.lane_id
+                )
                 for g in edge_lanes
-            ]  # fmt: skip
+            ]
         else:
             edge_lanes = [approach]
         approaches.append(approach)

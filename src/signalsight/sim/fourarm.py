@@ -99,15 +99,23 @@ def build_four_arm(
     net = out / "four_arm.net.xml"
     cmd = [
         sumo_binary("netconvert"),
-        "--node-files", str(paths[0]),
-        "--edge-files", str(paths[1]),
-        "--connection-files", str(paths[2]),
-        "--output-file", str(net),
-        "--no-turnarounds", "true",
-        "--tls.default-type", "static",
-        "--tls.left-green.time", "8",
-        "--no-warnings", "true",
-    ]  # fmt: skip
+        "--node-files",
+        str(paths[0]),
+        "--edge-files",
+        str(paths[1]),
+        "--connection-files",
+        str(paths[2]),
+        "--output-file",
+        str(net),
+        "--no-turnarounds",
+        "true",
+        "--tls.default-type",
+        "static",
+        "--tls.left-green.time",
+        "8",
+        "--no-warnings",
+        "true",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise RuntimeError(f"netconvert failed ({proc.returncode}): {proc.stderr.strip()[:500]}")

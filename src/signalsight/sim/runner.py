@@ -255,18 +255,26 @@ def _sumo_args(
     if files:
         args += ["--additional-files", ",".join(str(p) for p in files)]
     args += [
-        "--step-length", str(config.step_s),
-        "--seed", str(config.seed),
-        "--no-step-log", "true",
-        "--no-warnings", "true",
-        "--duration-log.disable", "true",
-    ]  # fmt: skip
+        "--step-length",
+        str(config.step_s),
+        "--seed",
+        str(config.seed),
+        "--no-step-log",
+        "true",
+        "--no-warnings",
+        "true",
+        "--duration-log.disable",
+        "true",
+    ]
     if prepared.kind == "net":
         args += [
-            "--tripinfo-output", str(workdir / "tripinfo.xml"),
-            "--tripinfo-output.write-unfinished", "true",
-            "--tripinfo-output.write-undeparted", "true",
-        ]  # fmt: skip
+            "--tripinfo-output",
+            str(workdir / "tripinfo.xml"),
+            "--tripinfo-output.write-unfinished",
+            "true",
+            "--tripinfo-output.write-undeparted",
+            "true",
+        ]
     return args
 
 

@@ -117,14 +117,16 @@ def demand_greens_s(
     ratios = [
         flow_ratio(
             max(
-                (demand_veh_h.get(lane, 0.0) * shares.get(lane, 1.0)
-                 for lane in junction.critical_lanes(k)),
+                (
+                    demand_veh_h.get(lane, 0.0) * shares.get(lane, 1.0)
+                    for lane in junction.critical_lanes(k)
+                ),
                 default=0.0,
             ),
             qmax_veh_h,
         )
         for k in range(junction.n_stages)
-    ]  # fmt: skip
+    ]
     plan = plan_greens(
         ratios, junction.lost_time_s, formula="webster", limits=rules.webster_limits()
     )

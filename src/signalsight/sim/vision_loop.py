@@ -153,8 +153,10 @@ def build_vision(
             counters.append(create_counter(sectors, config.counter))
             counter_lanes[lane.name] = lane.lane_id
             if queue_m and lane.lane_id in queue_m:
-                poly = lane_strip_px(camera, lane, -queue_m[lane.lane_id], 0.0, n=9,
-                                     half_width_m=lane.width_m / 2 + margin)  # fmt: skip
+                far = min(queue_m[lane.lane_id], lane.length_m * (1 - 1e-6))
+                poly = lane_strip_px(
+                    camera, lane, -far, 0.0, n=9, half_width_m=lane.width_m / 2 + margin
+                )
                 zones.append(ViewZone(camera.name, lane.lane_id, tuple(poly), "queue"))
         tracker = create_tracker(config.tracker, fps=config.fps)
         cameras[camera.name] = CameraPipeline(detector, tracker, counters, name=camera.name)
