@@ -27,7 +27,12 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
-from signalsight.control.controllers import Controller, FixedTimeController
+from signalsight.control.controllers import (
+    Controller,
+    FixedTimeController,
+    MaxPressureController,
+    WebsterController,
+)
 from signalsight.control.eventlog import NULL_LOG, EventLog, JsonlEventLog
 from signalsight.control.guard import GuardConfig
 from signalsight.control.health import HealthConfig, HealthMonitor
@@ -330,6 +335,163 @@ def run_ring(
     return run(scenario, config, network=network, workdir=workdir, on_step=on_step)
 
 
+def _open_log(prepared: Prepared, config: RunConfig) -> EventLog:
+    if config.event_log is None:
+        return NULL_LOG
+    events = JsonlEventLog(config.event_log)
+    events.write(
+        "run",
+        0.0,
+        scenario=prepared.name,
+        config=asdict(config),
+        junction=_junction_summary(prepared),
+        pid=os.getpid(),
+    )
+    return events
+
+
+def _make_controller(
+    prepared: Prepared, config: RunConfig, events: EventLog, workdir: Path
+) -> tuple[Controller | None, dict[str, Any], list[Path]]:
+    """Our controller from the registry, or the program file of SUMO's logic; its parameters."""
+    spec = get_controller(config.controller)
+    junction = prepared.junction
+    if (spec.needs_queues or spec.sumo_logic) and not junction.lanes:
+        # a controller that reads detectors needs approach lanes to put them on
+        raise ValueError(
+            f"controller {spec.name!r} needs approach lanes; {junction.name!r} has none"
+        )
+    options = dict(config.controller_options)
+    if spec.sumo_logic is not None:
+        params = spec.params(options)
+        path = workdir / f"program-{os.getpid()}.add.xml"
+        write_program(junction, spec.sumo_logic, prepared.rules, params, path)
+        return None, asdict(params), [path]
+    ctx = ControllerContext(
+        junction=junction,
+        rules=prepared.rules,
+        fixed_greens_s=prepared.fixed_greens_s,
+        demand_greens_s=prepared.demand_greens_s,
+        qmax_veh_h=config.qmax_veh_h,
+        formula=config.formula,
+        tick_s=config.step_s,
+        log=events,
+        options=options,
+    )
+    controller = spec.make(ctx)  # type: ignore[misc]
+    return controller, _params_of(controller), []
+
+
+def _make_vision(prepared: Prepared, config: RunConfig) -> VisionLoop | None:
+    if config.sensor != "vision":
+        return None
+    from signalsight.sim.vision_loop import build_vision
+
+    queues = get_controller(config.controller).needs_queues
+    return build_vision(
+        prepared.net_file,
+        config.vision,
+        junction_id=prepared.camera_node,
+        lanes=None if prepared.camera_node else prepared.lanes,
+        lane_names=prepared.lane_names or None,
+        seed=config.seed,
+        video_dir=None if config.video_dir is None else Path(config.video_dir),
+        video_prefix=_video_prefix(prepared),
+        queue_m=_queue_m(prepared) if queues else None,
+        exit_m=prepared.exit_shapes if queues else None,
+        start_s=prepared.begin_s,
+    )
+
+
+class _Wiring:
+    """One running junction: head, sequencer and guard, sensors, metrics, and either our
+    (watched) controller or SUMO's logic with the guard watching it."""
+
+    def __init__(
+        self,
+        sumo: ModuleType,
+        prepared: Prepared,
+        config: RunConfig,
+        controller: Controller | None,
+        vision: VisionLoop | None,
+        events: EventLog,
+    ) -> None:
+        spec = get_controller(config.controller)
+        self.sumo, self.prepared, self.config, self.events = sumo, prepared, config, events
+        self.head = SumoSignalHead(sumo, prepared.tls_id)
+        self.sequencer = SignalSequencer(
+            self.head,
+            prepared.rules,
+            GuardConfig(prepared.junction, fallback_greens_s=prepared.fixed_greens_s),
+            log=events,
+        )
+        self.views = prepared.views if spec.needs_queues else ()
+        # the truth sensor's cumulative totals are also the evaluation's passes per lane
+        self.truth = GroundTruthSensor(sumo, prepared.lanes, self.views)
+        control_sensor: Sensor = self.truth if vision is None else vision.sensor
+        self.checked = HealthMonitor(
+            control_sensor, prepared.lanes, HealthConfig(qmax_veh_h=config.qmax_veh_h), log=events
+        )
+        self.ring_metrics = (
+            MetricsCollector(sumo, config.step_s) if prepared.kind == "ring" else None
+        )
+        self.vision = vision
+        self.loops: dict[str, str] = {}
+        self.shown: list[tuple[float, str]] = []
+        self.watched: WatchedController | None = None
+        if controller is None:  # SUMO's logic runs the lights, the guard watches
+            sumo.trafficlight.setProgram(prepared.tls_id, PROGRAM_ID)
+            if vision is not None and spec.sumo_logic == "actuated":
+                self.loops = _virtual_loops(sumo, vision, prepared.junction.lanes)
+        else:
+            self.watched = WatchedController(controller, self.sequencer.guard)
+            self.sequencer.start(prepared.begin_s)
+
+    def tick(self, k: int, t: float) -> None:
+        """Read, decide, apply at ``t``; then one SUMO step."""
+        step = self.config.step_s
+        if k > 0:
+            measured = self.checked.read(t)
+            if measured.total:
+                self.events.write("count", t, counts=dict(measured.counts))
+            if self.watched is not None:
+                seq = self.sequencer
+                seq.step(t, self.watched.decide(t, measured, seq.state))
+            for loop_id, lane in self.loops.items():
+                gap = measured.gap_s.get(lane, math.inf)
+                self.sumo.inductionloop.overrideTimeSinceDetection(
+                    loop_id, gap if math.isfinite(gap) else 1e6
+                )
+        self.sumo.simulationStep()
+        self.truth.observe(t + step if self.views else None)
+        if self.ring_metrics is not None:
+            self.ring_metrics.sample()
+        if self.watched is None:
+            self._watch_sumo(t + step)
+        if self.vision is not None:
+            self.vision.feed(t + step, self.sumo)
+
+    def _watch_sumo(self, t: float) -> None:
+        links = self.head.shown()
+        if not self.shown or self.shown[-1][1] != links:
+            self.shown.append((t, links))
+        problems = self.sequencer.guard.observe(t, links)
+        if problems:
+            # the guard takes the lights: clearance, then the fixed plan
+            self.sequencer.take_over(t, problems[0].reason)
+            self.loops = {}
+            self.watched = WatchedController(
+                FixedTimeController(self.prepared.fixed_greens_s, tick_s=self.config.step_s),
+                self.sequencer.guard,
+            )
+
+    def transitions(self) -> list[tuple[float, int, str]]:
+        ours = [
+            (tr.t_s, tr.state.stage, tr.state.interval.value) for tr in self.sequencer.transitions
+        ]
+        return _transitions_from_links(self.shown, self.prepared) + ours
+
+
 def simulate(
     prepared: Prepared,
     config: RunConfig,
@@ -339,155 +501,27 @@ def simulate(
 ) -> RunResult:
     """The one run loop every scenario shares."""
     sumo = import_libsumo()
-    spec = get_controller(config.controller)
-    events: EventLog = NULL_LOG
-    if config.event_log is not None:
-        events = JsonlEventLog(config.event_log)
-        events.write(
-            "run",
-            0.0,
-            scenario=prepared.name,
-            config=asdict(config),
-            junction=_junction_summary(prepared),
-            pid=os.getpid(),
-        )
-    junction, rules = prepared.junction, prepared.rules
-    if (spec.needs_queues or spec.sumo_logic) and not junction.lanes:
-        # a controller that reads detectors needs approach lanes to put them on
-        raise ValueError(
-            f"controller {spec.name!r} needs approach lanes; {junction.name!r} has none"
-        )
-    options = dict(config.controller_options)
-    ctx = ControllerContext(
-        junction=junction,
-        rules=rules,
-        fixed_greens_s=prepared.fixed_greens_s,
-        demand_greens_s=prepared.demand_greens_s,
-        qmax_veh_h=config.qmax_veh_h,
-        formula=config.formula,
-        tick_s=config.step_s,
-        log=events,
-        options=options,
-    )
-    extra: list[Path] = []
-    controller: Controller | None = None
-    controller_params: dict[str, Any] = {}
-    if spec.sumo_logic is not None:
-        params = spec.params(options)
-        controller_params = asdict(params)
-        extra.append(
-            write_program(
-                junction,
-                spec.sumo_logic,
-                rules,
-                params,
-                workdir / f"program-{os.getpid()}.add.xml",
-            )
-        )
-    else:
-        controller = spec.make(ctx)  # type: ignore[misc]
-        controller_params = (
-            {"greens_s": list(prepared.fixed_greens_s)} if spec.name == "fixed" else {}
-        )
-        if spec.name == "webster-fixed":
-            controller_params = {"greens_s": list(prepared.demand_greens_s)}
-
-    vision: VisionLoop | None = None
-    if config.sensor == "vision":
-        from signalsight.sim.vision_loop import build_vision
-
-        vision = build_vision(
-            prepared.net_file,
-            config.vision,
-            junction_id=prepared.camera_node,
-            lanes=None if prepared.camera_node else prepared.lanes,
-            lane_names=prepared.lane_names or None,
-            seed=config.seed,
-            video_dir=None if config.video_dir is None else Path(config.video_dir),
-            video_prefix=_video_prefix(prepared),
-            queue_m=_queue_m(prepared) if spec.needs_queues else None,
-            exit_m=prepared.exit_shapes if spec.needs_queues else None,
-            start_s=prepared.begin_s,
-        )
-
+    events = _open_log(prepared, config)
+    controller, controller_params, extra = _make_controller(prepared, config, events, workdir)
+    vision = _make_vision(prepared, config)
     n_steps = round((prepared.end_s - prepared.begin_s) / config.step_s)
+    end_s = prepared.begin_s + n_steps * config.step_s
     started = time.perf_counter()
     sumo.start(_sumo_args(prepared, config, workdir, extra))
-    shown: list[tuple[float, str]] = []
+    passes_at_warmup: dict[str, int] | None = None
     try:
-        head = SumoSignalHead(sumo, prepared.tls_id)
-        sequencer = SignalSequencer(
-            head,
-            rules,
-            GuardConfig(junction, fallback_greens_s=prepared.fixed_greens_s),
-            log=events,
-        )
-        views = prepared.views if spec.needs_queues else ()
-        # the truth sensor's cumulative totals are also the evaluation's passes per lane
-        truth = GroundTruthSensor(sumo, prepared.lanes, views)
-        control_sensor: Sensor = truth if vision is None else vision.sensor
-        checked = HealthMonitor(
-            control_sensor,
-            prepared.lanes,
-            HealthConfig(qmax_veh_h=config.qmax_veh_h),
-            log=events,
-        )
-        ring_metrics = MetricsCollector(sumo, config.step_s) if prepared.kind == "ring" else None
-        external = spec.sumo_logic is not None
-        loops: dict[str, str] = {}
-        if external:
-            sumo.trafficlight.setProgram(prepared.tls_id, PROGRAM_ID)
-            if vision is not None and spec.sumo_logic == "actuated":
-                loops = _virtual_loops(sumo, vision, junction.lanes)
-            watched = None
-        else:
-            watched = WatchedController(controller, sequencer.guard)
-        if not external:
-            sequencer.start(prepared.begin_s)
-        passes_at_warmup: dict[str, int] | None = None
+        w = _Wiring(sumo, prepared, config, controller, vision, events)
         for k in range(n_steps):
             t = prepared.begin_s + k * config.step_s
             if passes_at_warmup is None and t >= prepared.measured_from_s - 1e-9:
-                passes_at_warmup = truth.totals
-            if k > 0:
-                measured = checked.read(t)
-                if measured.total:
-                    events.write("count", t, counts=dict(measured.counts))
-                if watched is not None:
-                    sequencer.step(t, watched.decide(t, measured, sequencer.state))
-                else:
-                    for loop_id, lane in loops.items():
-                        gap = measured.gap_s.get(lane, math.inf)
-                        sumo.inductionloop.overrideTimeSinceDetection(
-                            loop_id, gap if math.isfinite(gap) else 1e6
-                        )
-            sumo.simulationStep()
-            truth.observe(t + config.step_s if views else None)
-            if ring_metrics is not None:
-                ring_metrics.sample()
-            if watched is None:
-                links = head.shown()
-                if not shown or shown[-1][1] != links:
-                    shown.append((t + config.step_s, links))
-                problems = sequencer.guard.observe(t + config.step_s, links)
-                if problems:
-                    # the guard takes the lights: clearance, then the fixed plan
-                    sequencer.take_over(t + config.step_s, problems[0].reason)
-                    watched = WatchedController(
-                        FixedTimeController(prepared.fixed_greens_s, tick_s=config.step_s),
-                        sequencer.guard,
-                    )
-            if vision is not None:
-                vision.feed(t + config.step_s, sumo)
+                passes_at_warmup = w.truth.totals
+            w.tick(k, t)
             if on_step is not None:
                 on_step(t + config.step_s, sumo)
-        end_s = prepared.begin_s + n_steps * config.step_s
-        totals = truth.totals
-        if ring_metrics is not None:
-            metrics: RunMetrics | TripMetrics = ring_metrics.finish(
-                passes=sum(totals.values()),
-                passes_per_lane=totals,
-                duration_s=n_steps * config.step_s,
+        totals = w.truth.totals
+        if w.ring_metrics is not None:
+            metrics: RunMetrics | TripMetrics = w.ring_metrics.finish(
+                passes=sum(totals.values()), passes_per_lane=totals, duration_s=end_s
             )
     finally:
         sumo.close()
@@ -504,14 +538,8 @@ def simulate(
             stop_line_passes=sum(totals.values()) - sum(before.values()),
         )
     wall = time.perf_counter() - started
-    if shown and not sequencer.transitions:
-        transitions = _transitions_from_links(shown, prepared)
-    else:
-        transitions = [
-            (tr.t_s, tr.state.stage, tr.state.interval.value) for tr in sequencer.transitions
-        ]
-    plans = [p.to_dict() for p in getattr(controller, "history", [])]
-    guard = sequencer.guard
+    transitions = w.transitions()
+    guard = w.sequencer.guard
     ring = prepared.ring
     return RunResult(
         label=prepared.name if ring is None else ring.label,
@@ -519,7 +547,7 @@ def simulate(
         greens_s=tuple(prepared.fixed_greens_s),
         metrics=metrics,
         cycles=_cycles(transitions, end_s),
-        plans=plans,
+        plans=[p.to_dict() for p in getattr(controller, "history", [])],
         transitions=transitions,
         wall_s=wall,
         guard_violations=guard.violations,
@@ -532,6 +560,22 @@ def simulate(
         controller_params=controller_params,
         period_s=(prepared.begin_s, end_s),
     )
+
+
+def _params_of(controller: Controller) -> dict[str, Any]:
+    """What a controller of ours was run with (stored with the results)."""
+    if isinstance(controller, FixedTimeController):
+        return {"greens_s": list(controller.greens_s)}
+    if isinstance(controller, MaxPressureController):
+        return {"hold_s": controller.config.hold_s}
+    if isinstance(controller, WebsterController):
+        c = controller.config
+        return {
+            "formula": c.formula,
+            "qmax_veh_h": c.qmax_veh_h,
+            "initial_greens_s": list(c.initial_greens_s),
+        }
+    return {}
 
 
 def _video_prefix(prepared: Prepared) -> str:
