@@ -13,7 +13,7 @@ import itertools
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from signalsight.control.junction import Junction
@@ -59,7 +59,6 @@ class NetScenario:
     warmup_s: float = 0.0
     name: str = ""
     sumocfg: Path | None = None
-    vtypes: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_file", Path(self.net_file))

@@ -463,7 +463,7 @@ class _Wiring:
                     loop_id, gap if math.isfinite(gap) else 1e6
                 )
         self.sumo.simulationStep()
-        self.truth.observe(t + step if self.views else None)
+        self.truth.observe()
         if self.ring_metrics is not None:
             self.ring_metrics.sample()
         if self.watched is None:

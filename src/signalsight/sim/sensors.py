@@ -3,14 +3,12 @@
 The ground-truth sensor is the explicitly named truth sensor: it reads vehicle ids on each approach
 lane from SUMO and counts a vehicle when it leaves the lane across the stop line (not when it
 changes lane or ends its trip there). Where a controller needs them it also reports, per lane,
-the vehicles in view (the same stretch a camera sees) and the time since a vehicle was last over
-the lane's detection zone. The counting rule is a pure class (:class:`LaneExitCounter`) tested
-with step sequences.
+the vehicles in view (the same stretch a camera sees). The counting rule is a pure class
+(:class:`LaneExitCounter`) tested with step sequences.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from types import ModuleType
@@ -73,13 +71,11 @@ class LaneView:
         lane_id: SUMO lane id.
         start_m: first position in view.
         end_m: last position in view.
-        loop_m: position of the lane's detection zone (a virtual loop), if any.
     """
 
     lane_id: str
     start_m: float
     end_m: float
-    loop_m: float | None = None
 
 
 class GroundTruthSensor:
@@ -91,7 +87,7 @@ class GroundTruthSensor:
     Args:
         sumo: the libsumo module.
         lanes: the approach lanes to count.
-        views: lanes whose vehicles in view (and, with ``loop_m``, detection gaps) to report.
+        views: lanes whose vehicles in view to report (``Measurements.queue_veh``).
     """
 
     name = "truth"
@@ -115,8 +111,6 @@ class GroundTruthSensor:
     def reset(self) -> None:
         self._counter.reset()
         self._pending = PendingCounts(self._counter.lanes)
-        self._last_on_loop: dict[str, float] = {}
-        self._t_s = 0.0
 
     def _crossed(self, lane: str, vehicle: str) -> bool:
         if vehicle in self._arrived:
@@ -127,7 +121,7 @@ class GroundTruthSensor:
             return False
         return edge_of(now) != edge_of(lane)  # not a lane change on the same edge
 
-    def observe(self, t_s: float | None = None) -> None:
+    def observe(self) -> None:
         lane_ids = self._sumo.lane.getLastStepVehicleIDs
         self._arrived = frozenset(self._sumo.simulation.getArrivedIDList())
         counts = self._counter.update(
@@ -135,38 +129,19 @@ class GroundTruthSensor:
         )
         for lane, c in counts.items():
             self._pending.add(lane, c)
-        if t_s is not None:
-            self._t_s = t_s
-            self._observe_loops(t_s)
 
-    def _observe_loops(self, t_s: float) -> None:
+    def view(self) -> dict[str, int]:
+        """Vehicles in view per lane now."""
         veh = self._sumo.vehicle
-        for view in self._views:
-            if view.loop_m is None:
-                continue
-            for vid in self._sumo.lane.getLastStepVehicleIDs(view.lane_id):
-                front = veh.getLanePosition(vid)
-                if front >= view.loop_m - 1e-9 and front - veh.getLength(vid) <= view.loop_m:
-                    self._last_on_loop[view.lane_id] = t_s
-                    break
-
-    def view(self, t_s: float) -> tuple[dict[str, int], dict[str, float]]:
-        """Vehicles in view per lane, and seconds since a vehicle was over each loop."""
-        queue: dict[str, int] = {}
-        gap: dict[str, float] = {}
-        veh = self._sumo.vehicle
-        for view in self._views:
-            ids = self._sumo.lane.getLastStepVehicleIDs(view.lane_id)
-            queue[view.lane_id] = sum(
-                view.start_m <= veh.getLanePosition(v) <= view.end_m for v in ids
+        return {
+            view.lane_id: sum(
+                view.start_m <= veh.getLanePosition(v) <= view.end_m
+                for v in self._sumo.lane.getLastStepVehicleIDs(view.lane_id)
             )
-            if view.loop_m is not None:
-                last = self._last_on_loop.get(view.lane_id)
-                gap[view.lane_id] = math.inf if last is None else max(t_s - last, 0.0)
-        return queue, gap
+            for view in self._views
+        }
 
     def read(self, t_s: float) -> Measurements:
         if not self._views:
             return self._pending.take(t_s)
-        queue, gap = self.view(t_s)
-        return self._pending.take(t_s, queue_veh=queue, gap_s=gap)
+        return self._pending.take(t_s, queue_veh=self.view())
