@@ -589,6 +589,9 @@ def _register_commands() -> None:
     counting.register(app=app, evaluate_app=evaluate_app)
     safety.register(log_app=log_app)
     junctions.register(app=app)
+    from signalsight.experiments.compare import command as compare_cli
+
+    compare_cli.register(app=app)
 
 
 _register_commands()

@@ -320,10 +320,12 @@ class MaxPressureConfig:
         movements: per stage, the ``(incoming lane, outgoing lane)`` pairs of its green links.
         hold_s: the shortest green before the controller looks for a stage of higher pressure
             (the sequencer's minimum green applies too).
+        max_green_s: end a green here for the best other stage (``None``: the rules' maximum).
     """
 
     movements: tuple[tuple[tuple[str, str], ...], ...]
     hold_s: float = 5.0
+    max_green_s: float | None = None
 
     def __post_init__(self) -> None:
         if len(self.movements) < 2 or any(not m for m in self.movements):
@@ -332,6 +334,8 @@ class MaxPressureConfig:
             )
         if not self.hold_s >= 0:
             raise ValueError(f"hold_s must be >= 0 s, got {self.hold_s}")
+        if self.max_green_s is not None and not self.max_green_s > 0:
+            raise ValueError(f"max_green_s must be > 0 s, got {self.max_green_s}")
 
 
 def stage_pressure(movements: Sequence[tuple[str, str]], queue_veh: Mapping[str, int]) -> float:
@@ -379,7 +383,11 @@ class MaxPressureController:
         n = len(pressure)
         others.sort(key=lambda k: (-pressure[k], (k - state.stage) % n))
         best = others[0]
-        if state.elapsed_s(t_s) >= self.config.hold_s and pressure[best] > pressure[state.stage]:
+        elapsed = state.elapsed_s(t_s)
+        top = self.config.max_green_s
+        if elapsed >= self.config.hold_s and pressure[best] > pressure[state.stage]:
             self.switches += 1
+            return Decision(True, best)
+        if top is not None and elapsed >= top - 1e-9:
             return Decision(True, best)
         return Decision(False, best)

@@ -148,11 +148,20 @@ def stage_movements(junction: Junction) -> tuple[tuple[tuple[str, str], ...], ..
 
 
 def _max_pressure(ctx: ControllerContext) -> Controller:
-    unknown = sorted(set(ctx.options) - {"hold_s"})
+    unknown = sorted(set(ctx.options) - {"hold_s", "max_green_s"})
     if unknown:
-        raise ValueError(f"controller 'max-pressure' has no option {unknown[0]!r}: expected hold_s")
+        raise ValueError(
+            f"controller 'max-pressure' has no option {unknown[0]!r}: expected hold_s, max_green_s"
+        )
     hold = float(ctx.options.get("hold_s", ctx.rules.min_green_s))
-    return MaxPressureController(MaxPressureConfig(stage_movements(ctx.junction), hold_s=hold))
+    top = ctx.options.get("max_green_s")
+    return MaxPressureController(
+        MaxPressureConfig(
+            stage_movements(ctx.junction),
+            hold_s=hold,
+            max_green_s=None if top is None else float(top),
+        )
+    )
 
 
 def _no_options(name: str, ctx: ControllerContext) -> None:
@@ -190,7 +199,13 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             "SUMO's gap-based actuated logic on the junction's stages (cameras: virtual loops)",
             sumo_logic="actuated",
             camera_input="virtual loops",
-            options={"max_gap_s": 3.0, "detector_gap_s": 2.0, "passing_time_s": 1.9},
+            options={
+                "max_gap_s": 3.0,
+                "detector_gap_s": 2.0,
+                "passing_time_s": 1.9,
+                "min_green_s": None,
+                "max_green_s": None,
+            },
         ),
         ControllerSpec(
             "delay-based",
@@ -198,7 +213,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             "SUMO's delay_based logic on the junction's stages (its own lane-area detectors)",
             sumo_logic="delay_based",
             camera_input=None,
-            options={"detector_range_m": 100.0, "min_time_loss_s": 1.0},
+            options={
+                "detector_range_m": 100.0,
+                "min_time_loss_s": 1.0,
+                "min_green_s": None,
+                "max_green_s": None,
+            },
         ),
         ControllerSpec(
             "max-pressure",
@@ -207,6 +227,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             make=_max_pressure,
             needs_queues=True,
             camera_input="vehicles in view",
+            options={"hold_s": None, "max_green_s": None},
         ),
     )
 }

@@ -33,19 +33,31 @@ __all__ = ["PROGRAM_ID", "ActuatedParams", "DelayBasedParams", "write_program"]
 PROGRAM_ID = "signalsight"
 
 
+def _check_greens(kind: str, min_green_s: float | None, max_green_s: float | None) -> None:
+    for name, v in (("min_green_s", min_green_s), ("max_green_s", max_green_s)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{kind} {name} must be > 0 s, got {v}")
+    if min_green_s is not None and max_green_s is not None and min_green_s > max_green_s:
+        raise ValueError(f"{kind}: min_green_s {min_green_s} > max_green_s {max_green_s}")
+
+
 @dataclass(frozen=True)
 class ActuatedParams:
-    """SUMO ``actuated`` parameters (defaults: SUMO's own)."""
+    """SUMO ``actuated`` parameters (defaults: SUMO's own), and the green bounds of its phases
+    (``minDur`` / ``maxDur``; ``None``: the timing rules')."""
 
     max_gap_s: float = 3.0
     detector_gap_s: float = 2.0
     passing_time_s: float = 1.9
+    min_green_s: float | None = None
+    max_green_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("max_gap_s", "detector_gap_s", "passing_time_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"actuated {name} must be >= 0 s, got {v}")
+        _check_greens("actuated", self.min_green_s, self.max_green_s)
 
     def sumo_params(self) -> dict[str, str]:
         return {
@@ -61,8 +73,11 @@ class DelayBasedParams:
 
     detector_range_m: float = 100.0
     min_time_loss_s: float = 1.0
+    min_green_s: float | None = None
+    max_green_s: float | None = None
 
     def __post_init__(self) -> None:
+        _check_greens("delay-based", self.min_green_s, self.max_green_s)
         if not (math.isfinite(self.detector_range_m) and self.detector_range_m > 0):
             raise ValueError(
                 f"delay-based detector_range_m must be > 0, got {self.detector_range_m}"
@@ -103,11 +118,18 @@ def write_program(
     ]
     for key, value in params.sumo_params().items():
         lines.append(f"    <param key={quoteattr(key)} value={quoteattr(value)}/>")
+    lo = rules.min_green_s if params.min_green_s is None else params.min_green_s
+    hi = rules.max_green_s if params.max_green_s is None else params.max_green_s
+    if lo < rules.min_green_s - 1e-9 or hi > rules.max_green_s + 1e-9:
+        raise ValueError(
+            f"{kind} greens {lo:g}-{hi:g} s must lie within the rules' {rules.min_green_s:g}-"
+            f"{rules.max_green_s:g} s"
+        )
     for k, stage in enumerate(junction.stages):
-        first = min(max(stage.green_s or rules.min_green_s, rules.min_green_s), rules.max_green_s)
+        first = min(max(stage.green_s or lo, lo), hi)
         lines.append(
-            f'    <phase duration="{first:g}" minDur="{rules.min_green_s:g}" '
-            f'maxDur="{rules.max_green_s:g}" state="{stage.green}"/>'
+            f'    <phase duration="{first:g}" minDur="{lo:g}" maxDur="{hi:g}" '
+            f'state="{stage.green}"/>'
         )
         amber = junction.links(SignalState(k, Interval.AMBER, 0.0))
         lines.append(f'    <phase duration="{stage.amber_s:g}" state="{amber}"/>')

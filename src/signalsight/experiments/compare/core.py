@@ -1,0 +1,255 @@
+"""A comparison: tune the baselines on tuning seeds, run every controller on every scenario over
+the evaluation seeds, and summarise with paired statistics."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from signalsight.experiments.compare.engine import Failure, run_tasks
+from signalsight.experiments.compare.scenarios import ScenarioSpec
+from signalsight.experiments.compare.stats import bootstrap_mean, holm, paired_difference
+from signalsight.experiments.compare.tasks import BEST_FIXED, Store, Task, metric_of
+from signalsight.experiments.compare.tuning import (
+    TUNE_SEED_BASE,
+    TUNED,
+    Candidate,
+    JunctionFacts,
+    candidates,
+)
+
+__all__ = ["Comparison", "check_controllers", "compare"]
+
+Progress = Callable[[str, int, int, Task], None]
+
+
+@dataclass
+class Comparison:
+    """What ``compare`` found: one row per scenario × controller, the tuning, the failures."""
+
+    reference: str
+    metric: str | None
+    seeds: list[int]
+    tune_seeds: list[int]
+    sensor: str
+    rows: list[dict[str, Any]]
+    tuning: dict[str, dict[str, Any]] = field(default_factory=dict)
+    failures: list[Failure] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "reference": self.reference,
+            "metric": self.metric or "sumo_time_loss_per_pass_s (rings) / mean_time_loss_s",
+            "seeds": self.seeds,
+            "tune_seeds": self.tune_seeds,
+            "sensor": self.sensor,
+            "rows": self.rows,
+            "tuning": self.tuning,
+            "failures": [f.to_dict() for f in self.failures],
+            "wall_s": self.wall_s,
+        }
+
+
+def check_controllers(names: Sequence[str], reference: str) -> None:
+    """Raise a one-line ``ValueError`` for an unknown controller or reference."""
+    from signalsight.sim.controllers import CONTROLLERS
+
+    known = [*CONTROLLERS, BEST_FIXED]
+    for name in names:
+        if name not in known:
+            raise ValueError(f"unknown controller {name!r}: expected one of {', '.join(known)}")
+    if not names:
+        raise ValueError("expected at least one controller in --controllers, got none")
+    if reference not in names:
+        raise ValueError(
+            f"--reference {reference!r} must be one of --controllers ({', '.join(names)})"
+        )
+
+
+def _tune(
+    specs: Sequence[ScenarioSpec],
+    controllers: Sequence[str],
+    tune_seeds: list[int],
+    duration_s: float,
+    metric: str | None,
+    run: Callable[[list[Task], str], tuple[dict[str, dict[str, Any]], list[Failure]]],
+) -> dict[tuple[str, str], tuple[Candidate, dict[str, Any]]]:
+    tuned = [c for c in controllers if c in TUNED]
+    if not tuned or not tune_seeds:
+        return {}
+    plan: dict[tuple[str, str], list[tuple[Candidate, list[Task]]]] = {}
+    with tempfile.TemporaryDirectory(prefix="signalsight-facts-") as tmp:
+        for spec in specs:
+            facts = JunctionFacts.of(spec, tmp) if BEST_FIXED in tuned else None
+            for name in tuned:
+                grid = candidates(name, facts)
+                plan[(spec.name, name)] = [
+                    (
+                        cand,
+                        [
+                            Task(
+                                spec,
+                                name,
+                                seed,
+                                "truth",
+                                cand.options,
+                                cand.greens_s,
+                                duration_s,
+                                "tune",
+                            )
+                            for seed in tune_seeds
+                        ],
+                    )
+                    for cand in grid
+                ]
+    tasks = [t for entries in plan.values() for _, ts in entries for t in ts]
+    rows, _ = run(tasks, "tuning")
+    best: dict[tuple[str, str], tuple[Candidate, dict[str, Any]]] = {}
+    for key, entries in plan.items():
+        scores = []
+        for cand, ts in entries:
+            got = [metric_of(rows[t.key()], metric) for t in ts if t.key() in rows]
+            scores.append((float(np.mean(got)) if len(got) == len(ts) else np.inf, cand))
+        score, cand = min(scores, key=lambda x: x[0])
+        best[key] = (
+            cand,
+            {
+                "setting": cand.to_dict(),
+                "score": score,
+                "grid_size": len(entries),
+                "tried": len([s for s, _ in scores if np.isfinite(s)]),
+            },
+        )
+    return best
+
+
+def compare(
+    specs: Sequence[ScenarioSpec],
+    controllers: Sequence[str],
+    *,
+    seeds: int,
+    tune_seeds: int = 2,
+    sensor: str = "truth",
+    reference: str = "fixed",
+    metric: str | None = None,
+    duration_s: float = 900.0,
+    workers: int = 0,
+    address: str | None = None,
+    store: Store | None = None,
+    progress: Progress | None = None,
+) -> Comparison:
+    """Tune, evaluate and summarise (see the package docstring)."""
+    check_controllers(controllers, reference)
+    if seeds <= 0 or tune_seeds < 0:
+        raise ValueError(
+            f"--seeds must be >= 1 and --tune-seeds >= 0, got {seeds} and {tune_seeds}"
+        )
+    started = time.perf_counter()
+    failures: list[Failure] = []
+
+    def run(tasks: list[Task], label: str) -> tuple[dict[str, dict[str, Any]], list[Failure]]:
+        cb = None if progress is None else (lambda d, n, t: progress(label, d, n, t))
+        rows, failed = run_tasks(tasks, workers=workers, address=address, store=store, progress=cb)
+        failures.extend(failed)
+        return rows, failed
+
+    eval_seeds = list(range(seeds))
+    tune_list = [TUNE_SEED_BASE + k for k in range(tune_seeds)]
+    best = _tune(specs, controllers, tune_list, duration_s, metric, run)
+    tasks: dict[tuple[str, str], list[Task]] = {}
+    for spec in specs:
+        for name in controllers:
+            cand = best.get((spec.name, name), (Candidate(), {}))[0]
+            if name == BEST_FIXED and cand.greens_s is None:
+                raise ValueError("best-fixed needs --tune-seeds >= 1 to find its plan")
+            tasks[(spec.name, name)] = [
+                Task(spec, name, s, sensor, cand.options, cand.greens_s, duration_s, "eval")
+                for s in eval_seeds
+            ]
+    rows, _ = run([t for ts in tasks.values() for t in ts], "evaluating")
+    summary = _summarise(specs, controllers, tasks, rows, reference, metric, sensor, best)
+    return Comparison(
+        reference=reference,
+        metric=metric,
+        seeds=eval_seeds,
+        tune_seeds=tune_list,
+        sensor=sensor,
+        rows=summary,
+        tuning={f"{s} / {c}": info for (s, c), (_, info) in best.items()},
+        failures=failures,
+        wall_s=time.perf_counter() - started,
+    )
+
+
+def _summarise(
+    specs: Sequence[ScenarioSpec],
+    controllers: Sequence[str],
+    tasks: dict[tuple[str, str], list[Task]],
+    rows: dict[str, dict[str, Any]],
+    reference: str,
+    metric: str | None,
+    sensor: str,
+    best: dict[tuple[str, str], tuple[Candidate, dict[str, Any]]],
+) -> list[dict[str, Any]]:
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    values: dict[tuple[str, str], dict[int, float]] = {}
+    for (scenario, name), ts in tasks.items():
+        got = {t.seed: rows[t.key()] for t in ts if t.key() in rows}
+        values[(scenario, name)] = {s: metric_of(r, metric) for s, r in got.items()}
+        v = list(values[(scenario, name)].values())
+        iv = bootstrap_mean(v) if v else None
+        out[(scenario, name)] = {
+            "scenario": scenario,
+            "controller": name,
+            "sensor": sensor,
+            "n_seeds": len(v),
+            "mean": None if iv is None else iv.mean,
+            "ci_low": None if iv is None else iv.low,
+            "ci_high": None if iv is None else iv.high,
+            "diff_vs_reference": None,
+            "diff_ci_low": None,
+            "diff_ci_high": None,
+            "p_value": None,
+            "p_holm": None,
+            "mean_stops": _mean(got, "mean_stops"),
+            "mean_waiting_time_s": _mean(got, "mean_waiting_time_s"),
+            "throughput_veh_h": _mean(got, "throughput_veh_h"),
+            "guard_violations": int(sum(r.get("guard_violations", 0) for r in got.values())),
+            "tuned": best[(scenario, name)][1]["setting"] if (scenario, name) in best else None,
+        }
+    for name in controllers:
+        if name == reference:
+            continue
+        tests = []
+        for spec in specs:
+            mine, ref = values[(spec.name, name)], values[(spec.name, reference)]
+            common = sorted(set(mine) & set(ref))
+            if len(common) >= 2:
+                tests.append((spec.name, [mine[s] for s in common], [ref[s] for s in common]))
+        if not tests:
+            continue
+        p_values = [paired_difference(a, b)[1] for _, a, b in tests]
+        adjusted, levels = holm(p_values)
+        for (scenario, a, b), p, p_adj, alpha in zip(
+            tests, p_values, adjusted, levels, strict=True
+        ):
+            iv, _ = paired_difference(a, b, level=1 - alpha)
+            out[(scenario, name)].update(
+                diff_vs_reference=iv.mean,
+                diff_ci_low=iv.low,
+                diff_ci_high=iv.high,
+                p_value=p,
+                p_holm=p_adj,
+            )
+    return [out[(s.name, c)] for s in specs for c in controllers]
+
+
+def _mean(rows: dict[int, dict[str, Any]], key: str) -> float | None:
+    xs = [float(r[key]) for r in rows.values() if isinstance(r.get(key), (int, float))]
+    return float(np.mean(xs)) if xs else None

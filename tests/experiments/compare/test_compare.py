@@ -1,0 +1,143 @@
+"""compare end to end: tuning, evaluation, statistics, the Dask cluster against a serial run,
+resuming from the store, failures that do not stop a sweep, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from signalsight.cli import main
+from signalsight.experiments.compare import engine
+from signalsight.experiments.compare.core import compare
+from signalsight.experiments.compare.scenarios import ScenarioSpec, parse_scenarios
+from signalsight.experiments.compare.tasks import Store
+
+pytestmark = pytest.mark.sumo
+
+ROW_KEYS = {
+    "scenario",
+    "controller",
+    "sensor",
+    "n_seeds",
+    "mean",
+    "ci_low",
+    "ci_high",
+    "diff_vs_reference",
+    "diff_ci_low",
+    "diff_ci_high",
+    "mean_stops",
+    "throughput_veh_h",
+    "guard_violations",
+}
+
+
+def _small(workers, store=None):
+    return compare(
+        parse_scenarios("80/20,60/40"),
+        ["fixed", "best-fixed", "smart"],
+        seeds=2,
+        tune_seeds=1,
+        duration_s=60.0,
+        workers=workers,
+        store=store,
+    )
+
+
+def test_a_two_worker_cluster_gives_the_serial_results():
+    serial = _small(workers=1)
+    parallel = _small(workers=2)
+    assert serial.rows == parallel.rows
+    assert serial.tuning == parallel.tuning
+    rows = serial.rows
+    assert len(rows) == 8 and set(rows[0]) >= ROW_KEYS
+    assert all(r["n_seeds"] == 2 and r["guard_violations"] == 0 for r in rows)
+    ref = [r for r in rows if r["controller"] == "fixed"]
+    assert all(r["diff_vs_reference"] is None for r in ref)
+    best = next(r for r in rows if r["controller"] == "best-fixed")
+    assert best["tuned"]["greens_s"] and best["diff_vs_reference"] is not None
+    assert serial.tuning["80/20 / best-fixed"]["grid_size"] == 24
+
+
+def test_rerunning_with_the_same_store_runs_nothing(tmp_path, monkeypatch):
+    store = Store(tmp_path)
+    first = _small(workers=1, store=store)
+    calls = []
+    monkeypatch.setattr(engine, "run_task", lambda t: calls.append(t) or {"error": "ran"})
+    again = _small(workers=1, store=store)
+    assert calls == [] and again.rows == first.rows
+
+
+def test_a_failed_run_is_reported_and_the_rest_go_on():
+    specs = [ScenarioSpec("ok", group="80/20"), ScenarioSpec("too-full", left=900, right=5)]
+    result = compare(specs, ["fixed", "smart"], seeds=2, tune_seeds=0, duration_s=30.0, workers=1)
+    assert {(f.scenario, f.controller) for f in result.failures} == {
+        ("too-full", "fixed"),
+        ("too-full", "smart"),
+    }
+    assert "do not fit" in result.failures[0].error
+    ok = [r for r in result.rows if r["scenario"] == "ok"]
+    assert all(r["n_seeds"] == 2 for r in ok)
+
+
+def test_compare_command_writes_json_csv_and_a_figure(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    argv = [
+        "compare",
+        "--scenarios",
+        "80/20",
+        "--controllers",
+        "fixed,actuated",
+        "--seeds",
+        "2",
+        "--tune-seeds",
+        "0",
+        "--duration",
+        "60",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "--json",
+    ]
+    assert main(argv) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["reference"] == "fixed" and data["seeds"] == [0, 1]
+    assert {r["controller"] for r in data["rows"]} == {"fixed", "actuated"}
+    for name in ("comparison.json", "comparison.csv", "comparison.png"):
+        assert (out / name).is_file()
+    assert len(list((out / "runs").glob("*.json"))) == 4
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        pytest.param(["--controllers", "fixed,rl"], "unknown controller 'rl'", id="controller"),
+        pytest.param(["--scenarios", "moon"], "unknown scenario", id="scenario"),
+        pytest.param(["--seeds", "0"], "--seeds must be >= 1", id="no-seeds"),
+        pytest.param(["--reference", "actuated"], "--reference 'actuated'", id="reference"),
+        pytest.param(
+            ["--address", "tcp://127.0.0.1:9"],
+            "cannot reach the Dask scheduler",
+            id="unreachable-address",
+        ),
+    ],
+)
+def test_bad_compare_input_is_one_line_and_exit_2(capsys, extra, match):
+    argv = [
+        "compare",
+        "--scenarios",
+        "80/20",
+        "--controllers",
+        "fixed,smart",
+        "--seeds",
+        "1",
+        "--tune-seeds",
+        "0",
+        "--duration",
+        "30",
+        *extra,
+    ]
+    assert main(argv) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert err[-1].startswith("signalsight: error:") and match in err[-1], err
