@@ -24,8 +24,9 @@ app = typer.Typer(
     name="signalsight",
     help=(
         "Traffic-camera images to traffic-signal timings. Reproduces 'Intelligent Traffic Signal "
-        "Control System by Using Image Information' in Eclipse SUMO: the paper's two-ring map, "
-        "fixed-time vs smart (Webster) control, Tables V-VIII."
+        "Control System by Using Image Information' in Eclipse SUMO (the paper's two-ring map, "
+        "fixed-time vs smart Webster control, Tables V-VIII), runs any signalised SUMO junction "
+        "under the controllers practitioners use, and compares them over many seeds."
     ),
     add_completion=False,
     no_args_is_help=True,

@@ -56,7 +56,7 @@ def test_a_two_worker_cluster_gives_the_serial_results():
     assert all(r["diff_vs_reference"] is None for r in ref)
     best = next(r for r in rows if r["controller"] == "best-fixed")
     assert best["tuned"]["greens_s"] and best["diff_vs_reference"] is not None
-    assert serial.tuning["80/20 / best-fixed"]["grid_size"] == 24
+    assert serial.tuning["80/20 / best-fixed"]["grid_size"] == 25
 
 
 def test_rerunning_with_the_same_store_runs_nothing(tmp_path, monkeypatch):

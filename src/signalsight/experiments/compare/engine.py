@@ -104,6 +104,8 @@ def _run_dask(
         raise RuntimeError(
             f"Dask distributed is not importable ({exc}): pip install distributed"
         ) from exc
+    for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core"):
+        logging.getLogger(name).setLevel(logging.WARNING)  # its INFO chatter is not progress
     cluster = None
     try:
         if address is None:

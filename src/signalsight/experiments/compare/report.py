@@ -20,7 +20,7 @@ def _cell(row: dict[str, Any]) -> str:
         return "—"
     text = f"{row['mean']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
     if row["diff_vs_reference"] is not None:
-        mark = "*" if row["p_holm"] is not None and row["p_holm"] < 0.05 else ""
+        mark = "†" if row["p_holm"] is not None and row["p_holm"] < 0.05 else ""
         text += f" {row['diff_vs_reference']:+.2f}{mark}"
     return text
 
@@ -45,7 +45,7 @@ def rich_table(c: Comparison) -> Table:
     header, body = _grid(c)
     t = Table(
         title=f"mean over {len(c.seeds)} seeds [95 % CI], then the paired difference to "
-        f"{c.reference!r} (* : Holm-corrected p < 0.05); lower is better",
+        f"{c.reference!r} (†: Holm-corrected p < 0.05); lower is better",
         title_justify="left",
     )
     for i, h in enumerate(header):

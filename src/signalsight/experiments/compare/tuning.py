@@ -1,11 +1,13 @@
 """Fair baselines: each tuned controller searches a stated grid of the same size on tuning seeds.
 
-The grids (:func:`candidates`), :data:`BUDGET` = 24 settings each:
+The grids (:func:`candidates`), :data:`BUDGET` = 24 settings each (``best-fixed`` 25):
 
 * ``best-fixed`` — cycle 40, 50, 60, 70, 80, 90, 100, 120 s × three splits of the green time:
   the Webster split of the scenario's demand (the rings: design flows; a net: its routes), and
   that split with its heaviest stage's share × 1.25 and × 0.8 (renormalised); greens held within
-  the rules' min and max green.
+  the rules' min and max green; and the scenario's own plan (the paper's Tables III/IV, a net's
+  program), so that ``best-fixed`` is never tuned to worse than ``fixed`` on the tuning seeds
+  (25 settings).
 * ``actuated`` — max-gap 2, 3, 4 s × detector-gap 1, 2 s × min green 5, 8 s × max green 30, 60 s.
 * ``delay-based`` — detector range 50, 100, 200 m × minTimeLoss 0.5, 2 s × min green 5, 8 s ×
   max green 30, 60 s.
@@ -54,6 +56,7 @@ class JunctionFacts:
     n_stages: int
     lost_time_s: float
     demand_greens_s: tuple[float, ...]
+    own_greens_s: tuple[float, ...] | None = None
     min_green_s: float = 5.0
     max_green_s: float = 60.0
 
@@ -69,8 +72,10 @@ class JunctionFacts:
         rules = TimingRules()
         if spec.is_ring:
             net = build_two_ring_network(Path(workdir) / "rings")
-            greens = design_greens_s(scenario, net, 1679.0, rules)  # type: ignore[arg-type]
-            return cls(2, rules.lost_time_s, tuple(greens))
+            greens = tuple(design_greens_s(scenario, net, 1679.0, rules))  # type: ignore[arg-type]
+            group = spec.paper_group
+            own = group.fixed_greens_s if group is not None else greens
+            return cls(2, rules.lost_time_s, greens, tuple(own))
         prepared = prepare_net(
             scenario,  # type: ignore[arg-type]
             qmax_veh_h=1800.0,
@@ -79,7 +84,10 @@ class JunctionFacts:
             fixed_greens_s=None,
         )
         return cls(
-            prepared.junction.n_stages, prepared.junction.lost_time_s, prepared.demand_greens_s
+            prepared.junction.n_stages,
+            prepared.junction.lost_time_s,
+            prepared.demand_greens_s,
+            prepared.fixed_greens_s,
         )
 
 
@@ -100,6 +108,8 @@ def _fixed_plans(facts: JunctionFacts) -> list[Candidate]:
                 round(min(max(x * usable, facts.min_green_s), facts.max_green_s), 1) for x in share
             )
             out.append(Candidate(greens_s=greens))
+    if facts.own_greens_s is not None:
+        out.append(Candidate(greens_s=tuple(facts.own_greens_s)))
     return out
 
 
