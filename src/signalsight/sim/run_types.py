@@ -1,0 +1,149 @@
+"""What a run is configured with and what it returns: :class:`RunConfig`, :class:`RunResult`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from signalsight.control.timing import TimingRules
+from signalsight.sim.controllers import get_controller
+from signalsight.sim.metrics import RunMetrics
+from signalsight.sim.scenario import DRIVERS
+from signalsight.sim.trips import TripMetrics
+from signalsight.traffic.webster import flow_ratio
+from signalsight.vision.sensor import VisionConfig
+
+__all__ = ["SENSORS", "RunConfig", "RunResult"]
+
+SENSORS = ("truth", "vision")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything a run depends on besides the scenario.
+
+    Attributes:
+        controller: a name of :data:`~signalsight.sim.controllers.CONTROLLERS` (``fixed``,
+            ``smart``, ``actuated`` ...).
+        duration_s: simulated time on the rings (the same for every controller of a group); a
+            net's period is its scenario's ``begin_s`` .. ``end_s``.
+        step_s: SUMO step and control tick (0.2 s = the paper's 5 frames/s).
+        seed: SUMO's seed and the phase of the even vehicle placement.
+        fixed_greens_s: the fixed-time greens (and the smart controller's initial ones); ``None``
+            takes the scenario's (rings: Webster's original formula from design flows; nets:
+            the traffic light's program).
+        qmax_veh_h: maximum (saturation) flow of one lane in every flow ratio.
+        qmax_source: where ``qmax_veh_h`` came from (``paper``, ``calibrated``, ``user``,
+            ``default``).
+        formula: the smart controller's cycle formula (``paper`` or ``webster``).
+        sensor: what the controller reads: ``"truth"`` (SUMO) or ``"vision"`` (rendered cameras
+            → detector → tracker → two-sector counter). Fixed-time control reads nothing; with
+            ``vision`` the cameras still run and their counting accuracy is reported.
+        vision: the cameras and pipeline of the vision sensor.
+        video_dir: with the vision sensor, write one annotated video per camera here.
+        rules: amber, all-red and green bounds (a net's amber and all-red minima come from
+            ``min_amber_s`` / ``min_all_red_s`` instead).
+        event_log: a JSON-lines file to append the run's events to (plans, counts, faults,
+            guard refusals); ``None`` for none.
+        drivers: the rings' drivers: ``paper`` (identical) or ``sumo`` (SUMO's random ones).
+        controller_options: the controller's own options as pairs (``max_gap_s`` ...).
+        min_amber_s: a net's shortest amber (a program's shorter one is lengthened).
+        min_all_red_s: a net's shortest all-red.
+    """
+
+    controller: str = "fixed"
+    duration_s: float = 900.0
+    step_s: float = 0.2
+    seed: int = 0
+    fixed_greens_s: tuple[float, ...] | None = None
+    qmax_veh_h: float = 1679.0
+    qmax_source: str = "paper"
+    formula: str = "paper"
+    sensor: str = "truth"
+    vision: VisionConfig = field(default_factory=VisionConfig)
+    rules: TimingRules = field(default_factory=TimingRules)
+    event_log: str | None = None
+    video_dir: str | None = None
+    drivers: str = "paper"
+    controller_options: tuple[tuple[str, object], ...] = ()
+    min_amber_s: float = 3.0
+    min_all_red_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        spec = get_controller(self.controller)
+        if self.sensor not in SENSORS:
+            raise ValueError(f"sensor must be one of {SENSORS}, got {self.sensor!r}")
+        if self.sensor == "vision" and spec.camera_input is None:
+            raise ValueError(
+                f"controller {self.controller!r} runs SUMO's logic on SUMO's own detectors and "
+                "cannot take camera input: use --sensor truth"
+            )
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"duration must be > 0 s, got {self.duration_s}")
+        if not 0 < self.step_s <= 1.0:
+            raise ValueError(f"step must be in (0, 1] s, got {self.step_s}")
+        if self.drivers not in DRIVERS:
+            raise ValueError(f"--drivers must be one of {', '.join(DRIVERS)}, got {self.drivers!r}")
+        if not (math.isfinite(self.min_amber_s) and self.min_amber_s > 0):
+            raise ValueError(f"--min-amber must be > 0 s, got {self.min_amber_s}")
+        if not (math.isfinite(self.min_all_red_s) and self.min_all_red_s >= 0):
+            raise ValueError(f"--min-all-red must be >= 0 s, got {self.min_all_red_s}")
+        flow_ratio(0.0, self.qmax_veh_h)
+        if spec.sumo_logic is not None:
+            spec.params(dict(self.controller_options))  # validates the options
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One run: what was simulated, how the signal ran, and the metrics."""
+
+    label: str
+    config: RunConfig
+    greens_s: tuple[float, ...]
+    metrics: RunMetrics | TripMetrics
+    cycles: list[dict[str, Any]]
+    plans: list[dict[str, Any]]
+    transitions: list[tuple[float, int, str]]
+    wall_s: float
+    guard_violations: int = 0
+    guard_refusals: list[dict[str, Any]] = field(default_factory=list)
+    vision: dict[str, Any] | None = None
+    left: int | None = None
+    right: int | None = None
+    kind: str = "ring"
+    junction: dict[str, Any] = field(default_factory=dict)
+    controller_params: dict[str, Any] = field(default_factory=dict)
+    period_s: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def counting_accuracy(self) -> float | None:
+        """The vision sensor's counting accuracy over all lanes (``None`` without vision)."""
+        return None if self.vision is None else self.vision["counting_accuracy"]
+
+    @property
+    def mean_cycle_s(self) -> float | None:
+        cycles = [c["cycle_s"] for c in self.cycles]
+        return sum(cycles) / len(cycles) if cycles else None
+
+    def to_dict(self) -> dict[str, Any]:
+        cfg = asdict(self.config)
+        return {
+            "left": self.left,
+            "right": self.right,
+            "group": self.label,
+            "controller": self.config.controller,
+            "sensor": self.config.sensor,
+            "seed": self.config.seed,
+            "duration_s": self.config.duration_s,
+            "qmax_veh_h": self.config.qmax_veh_h,
+            "initial_greens_s": list(self.greens_s),
+            **self.metrics.to_dict(),
+            "mean_cycle_s": self.mean_cycle_s,
+            "n_cycles": len(self.cycles),
+            "guard_violations": self.guard_violations,
+            "counting_accuracy": self.counting_accuracy,
+            "vision": self.vision,
+            "wall_s": self.wall_s,
+            "config": cfg,
+        }

@@ -1,0 +1,269 @@
+"""Wiring one running junction: the controller (ours, or SUMO's logic), the cameras, and the
+head, sequencer, guard, sensors and metrics around them (:class:`Wiring`)."""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import asdict
+from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+from signalsight.control.controllers import (
+    Controller,
+    FixedTimeController,
+    MaxPressureController,
+    WebsterController,
+)
+from signalsight.control.eventlog import NULL_LOG, EventLog, JsonlEventLog
+from signalsight.control.guard import GuardConfig
+from signalsight.control.health import HealthConfig, HealthMonitor
+from signalsight.control.signal import Interval, SignalSequencer
+from signalsight.control.watchdog import WatchedController
+from signalsight.sim.controllers import ControllerContext, get_controller
+from signalsight.sim.junction import SumoSignalHead
+from signalsight.sim.metrics import MetricsCollector
+from signalsight.sim.programs import PROGRAM_ID, write_program
+from signalsight.sim.run_types import RunConfig
+from signalsight.sim.sensors import GroundTruthSensor
+from signalsight.sim.setup import Prepared
+from signalsight.traffic.measurements import Sensor
+
+if TYPE_CHECKING:
+    from signalsight.sim.vision_loop import VisionLoop
+
+__all__ = ["Wiring", "junction_summary", "make_controller", "make_vision", "open_log"]
+
+
+def open_log(prepared: Prepared, config: RunConfig) -> EventLog:
+    if config.event_log is None:
+        return NULL_LOG
+    events = JsonlEventLog(config.event_log)
+    events.write(
+        "run",
+        0.0,
+        scenario=prepared.name,
+        config=asdict(config),
+        junction=junction_summary(prepared),
+        pid=os.getpid(),
+    )
+    return events
+
+
+def make_controller(
+    prepared: Prepared, config: RunConfig, events: EventLog, workdir: Path
+) -> tuple[Controller | None, dict[str, Any], list[Path]]:
+    """Our controller from the registry, or the program file of SUMO's logic; its parameters."""
+    spec = get_controller(config.controller)
+    junction = prepared.junction
+    if (spec.needs_queues or spec.sumo_logic) and not junction.lanes:
+        # a controller that reads detectors needs approach lanes to put them on
+        raise ValueError(
+            f"controller {spec.name!r} needs approach lanes; {junction.name!r} has none"
+        )
+    options = dict(config.controller_options)
+    if spec.sumo_logic is not None:
+        params = spec.params(options)
+        path = workdir / f"program-{os.getpid()}.add.xml"
+        write_program(junction, spec.sumo_logic, prepared.rules, params, path)
+        return None, asdict(params), [path]
+    ctx = ControllerContext(
+        junction=junction,
+        rules=prepared.rules,
+        fixed_greens_s=prepared.fixed_greens_s,
+        demand_greens_s=prepared.demand_greens_s,
+        qmax_veh_h=config.qmax_veh_h,
+        formula=config.formula,
+        tick_s=config.step_s,
+        log=events,
+        options=options,
+    )
+    controller = spec.make(ctx)  # type: ignore[misc]
+    return controller, _params_of(controller), []
+
+
+def make_vision(prepared: Prepared, config: RunConfig) -> VisionLoop | None:
+    if config.sensor != "vision":
+        return None
+    from signalsight.sim.vision_loop import build_vision
+
+    queues = get_controller(config.controller).needs_queues
+    return build_vision(
+        prepared.net_file,
+        config.vision,
+        junction_id=prepared.camera_node,
+        lanes=None if prepared.camera_node else prepared.lanes,
+        lane_names=prepared.lane_names or None,
+        seed=config.seed,
+        video_dir=None if config.video_dir is None else Path(config.video_dir),
+        video_prefix=_video_prefix(prepared),
+        queue_m=_queue_m(prepared) if queues else None,
+        exit_m=prepared.exit_shapes if queues else None,
+        start_s=prepared.begin_s,
+    )
+
+
+def _transitions_from_links(
+    trace: list[tuple[float, str]], prepared: Prepared
+) -> list[tuple[float, int, str]]:
+    """A SUMO logic's shown states as (t, stage, interval): a green is the stage it shows; an
+    amber or all-red belongs to the stage before."""
+    greens = {s.green: k for k, s in enumerate(prepared.junction.stages)}
+    out: list[tuple[float, int, str]] = []
+    stage = 0
+    for t, links in trace:
+        if links in greens:
+            stage = greens[links]
+            interval = Interval.GREEN.value
+        elif "y" in links:
+            interval = Interval.AMBER.value
+        else:
+            interval = Interval.ALL_RED.value
+        if not out or out[-1][1:] != (stage, interval):
+            out.append((t, stage, interval))
+    return out
+
+
+class Wiring:
+    """One running junction: head, sequencer and guard, sensors, metrics, and either our
+    (watched) controller or SUMO's logic with the guard watching it."""
+
+    def __init__(
+        self,
+        sumo: ModuleType,
+        prepared: Prepared,
+        config: RunConfig,
+        controller: Controller | None,
+        vision: VisionLoop | None,
+        events: EventLog,
+    ) -> None:
+        spec = get_controller(config.controller)
+        self.sumo, self.prepared, self.config, self.events = sumo, prepared, config, events
+        self.head = SumoSignalHead(sumo, prepared.tls_id)
+        self.sequencer = SignalSequencer(
+            self.head,
+            prepared.rules,
+            GuardConfig(prepared.junction, fallback_greens_s=prepared.fixed_greens_s),
+            log=events,
+        )
+        self.views = prepared.views if spec.needs_queues else ()
+        # the truth sensor's cumulative totals are also the evaluation's passes per lane
+        self.truth = GroundTruthSensor(sumo, prepared.lanes, self.views)
+        control_sensor: Sensor = self.truth if vision is None else vision.sensor
+        self.checked = HealthMonitor(
+            control_sensor, prepared.lanes, HealthConfig(qmax_veh_h=config.qmax_veh_h), log=events
+        )
+        self.ring_metrics = (
+            MetricsCollector(sumo, config.step_s) if prepared.kind == "ring" else None
+        )
+        self.vision = vision
+        self.loops: dict[str, str] = {}
+        self.shown: list[tuple[float, str]] = []
+        self.watched: WatchedController | None = None
+        if controller is None:  # SUMO's logic runs the lights, the guard watches
+            sumo.trafficlight.setProgram(prepared.tls_id, PROGRAM_ID)
+            if vision is not None and spec.sumo_logic == "actuated":
+                self.loops = _virtual_loops(sumo, vision, prepared.junction.lanes)
+        else:
+            self.watched = WatchedController(controller, self.sequencer.guard)
+            self.sequencer.start(prepared.begin_s)
+
+    def tick(self, k: int, t: float) -> None:
+        """Read, decide, apply at ``t``; then one SUMO step."""
+        step = self.config.step_s
+        if k > 0:
+            measured = self.checked.read(t)
+            if measured.total:
+                self.events.write("count", t, counts=dict(measured.counts))
+            if self.watched is not None:
+                seq = self.sequencer
+                seq.step(t, self.watched.decide(t, measured, seq.state))
+            for loop_id, lane in self.loops.items():
+                gap = measured.gap_s.get(lane, math.inf)
+                self.sumo.inductionloop.overrideTimeSinceDetection(
+                    loop_id, gap if math.isfinite(gap) else 1e6
+                )
+        self.sumo.simulationStep()
+        self.truth.observe()
+        if self.ring_metrics is not None:
+            self.ring_metrics.sample()
+        if self.watched is None:
+            self._watch_sumo(t + step)
+        if self.vision is not None:
+            self.vision.feed(t + step, self.sumo)
+
+    def _watch_sumo(self, t: float) -> None:
+        links = self.head.shown()
+        if not self.shown or self.shown[-1][1] != links:
+            self.shown.append((t, links))
+        problems = self.sequencer.guard.observe(t, links)
+        if problems:
+            # the guard takes the lights: clearance, then the fixed plan
+            self.sequencer.take_over(t, problems[0].reason)
+            self.loops = {}
+            self.watched = WatchedController(
+                FixedTimeController(self.prepared.fixed_greens_s, tick_s=self.config.step_s),
+                self.sequencer.guard,
+            )
+
+    def transitions(self) -> list[tuple[float, int, str]]:
+        ours = [
+            (tr.t_s, tr.state.stage, tr.state.interval.value) for tr in self.sequencer.transitions
+        ]
+        return _transitions_from_links(self.shown, self.prepared) + ours
+
+
+def _params_of(controller: Controller) -> dict[str, Any]:
+    """What a controller of ours was run with (stored with the results)."""
+    if isinstance(controller, FixedTimeController):
+        return {"greens_s": list(controller.greens_s)}
+    if isinstance(controller, MaxPressureController):
+        return {"hold_s": controller.config.hold_s}
+    if isinstance(controller, WebsterController):
+        c = controller.config
+        return {
+            "formula": c.formula,
+            "qmax_veh_h": c.qmax_veh_h,
+            "initial_greens_s": list(c.initial_greens_s),
+        }
+    return {}
+
+
+def _video_prefix(prepared: Prepared) -> str:
+    if prepared.ring is not None:
+        return f"{prepared.ring.left}-{prepared.ring.right}_"
+    return f"{prepared.name}_"
+
+
+def _queue_m(prepared: Prepared) -> dict[str, float]:
+    return {v.lane_id: v.end_m - v.start_m for v in prepared.views if v.lane_id in prepared.lanes}
+
+
+def _virtual_loops(sumo: ModuleType, vision: VisionLoop, lanes: tuple[str, ...]) -> dict[str, str]:
+    """SUMO's actuated loops on our lanes, and a camera zone where each one lies: SUMO's logic
+    then reads the camera (its loops' time since detection is overridden every tick)."""
+    from signalsight.sim.vision_loop import loop_zones
+
+    loops: dict[str, str] = {}
+    distance: dict[str, float] = {}
+    for loop_id in sumo.inductionloop.getIDList():
+        lane = sumo.inductionloop.getLaneID(loop_id)
+        if lane in lanes:
+            loops[loop_id] = lane
+            distance[lane] = sumo.lane.getLength(lane) - sumo.inductionloop.getPosition(loop_id)
+    vision.sensor.add_zones(loop_zones(vision.rig, distance))
+    return loops
+
+
+def junction_summary(prepared: Prepared) -> dict[str, Any]:
+    j = prepared.junction
+    return {
+        "tls_id": j.name,
+        "stages": [
+            {"green": s.green, "amber_s": s.amber_s, "all_red_s": s.all_red_s, "green_s": s.green_s}
+            for s in j.stages
+        ],
+        "lost_time_s": j.lost_time_s,
+        "lanes": list(prepared.lanes),
+    }
