@@ -275,12 +275,12 @@ def test_case01_no_conflicting_greens_in_sumo_with_random_counts(
     """Pass: a 3-minute SUMO run whose truth counts are randomly corrupted (garbage values) has 0
     guard violations, and every step's state as SUMO shows it (``getRedYellowGreenState``) has no
     conflicting greens and full clearances, checked against SUMO's own junction foes."""
-    import signalsight.sim.runner as runner
+    import signalsight.sim.wiring as wiring
     from signalsight.sim.scenario import RingScenario
 
     rng = random.Random(seed)
 
-    class Corrupted(runner.GroundTruthSensor):
+    class Corrupted(wiring.GroundTruthSensor):
         def read(self, t_s):
             m = super().read(t_s)
             counts = {
@@ -289,7 +289,7 @@ def test_case01_no_conflicting_greens_in_sumo_with_random_counts(
             }
             return Raw(t_s, counts)
 
-    monkeypatch.setattr(runner, "GroundTruthSensor", Corrupted)
+    monkeypatch.setattr(wiring, "GroundTruthSensor", Corrupted)
     result, checker, trace = sumo_trace_run(sumo_network, RingScenario(50, 30), "smart", 180.0)
     assert result.guard_violations == 0
     assert checker.problems == [] and checker.n_checked == len(trace) == 900

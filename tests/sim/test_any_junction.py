@@ -115,6 +115,8 @@ def test_simulate_json_on_a_sumocfg(four_arm, capsys):
         "max_gap_s": 3.0,
         "detector_gap_s": 2.0,
         "passing_time_s": 1.9,
+        "min_green_s": None,
+        "max_green_s": None,
     }
 
 
@@ -343,3 +345,32 @@ def test_reference_n_stage_webster_matches_sumo_tls_cycle_adaptation(four_arm, t
     assert len(theirs) == len(ours) == 4
     assert ours == pytest.approx(theirs, abs=1.0)
     assert sum(ours) + junction.lost_time_s == pytest.approx(sum(theirs) + 12.0, abs=1.5)
+
+
+@pytest.mark.slow
+def test_sumo_actuated_on_cameras_never_reads_the_truth_sensor(scenario, monkeypatch):
+    """Under the vision sensor SUMO's actuated logic is fed by the cameras' virtual loops: the
+    truth sensor is never read (it only observes, for the evaluation), and the loops' detections
+    are overridden every tick."""
+    from signalsight.sim.sensors import GroundTruthSensor
+
+    calls: list[float] = []
+    overrides: list[str] = []
+    original = GroundTruthSensor.read
+    monkeypatch.setattr(
+        GroundTruthSensor, "read", lambda self, t: calls.append(t) or original(self, t)
+    )
+    import libsumo
+
+    real = libsumo.inductionloop.overrideTimeSinceDetection
+
+    def spy(loop_id, value):
+        overrides.append(loop_id)
+        return real(loop_id, value)
+
+    monkeypatch.setattr(libsumo.inductionloop, "overrideTimeSinceDetection", spy)
+    short = replace(scenario, end_s=40.0, warmup_s=10.0)
+    cfg = RunConfig(controller="actuated", sensor="vision", qmax_veh_h=1800.0, vision=SMALL)
+    row = net_row(run(short, cfg))
+    assert calls == [] and row["guard_violations"] == 0
+    assert len(set(overrides)) == 8  # one virtual loop per approach lane

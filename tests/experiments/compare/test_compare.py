@@ -50,7 +50,7 @@ def test_a_two_worker_cluster_gives_the_serial_results():
     assert serial.rows == parallel.rows
     assert serial.tuning == parallel.tuning
     rows = serial.rows
-    assert len(rows) == 8 and set(rows[0]) >= ROW_KEYS
+    assert len(rows) == 6 and set(rows[0]) >= ROW_KEYS
     assert all(r["n_seeds"] == 2 and r["guard_violations"] == 0 for r in rows)
     ref = [r for r in rows if r["controller"] == "fixed"]
     assert all(r["diff_vs_reference"] is None for r in ref)
