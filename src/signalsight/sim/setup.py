@@ -13,6 +13,7 @@ run loop (:mod:`signalsight.sim.runner`) serves both:
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import os
@@ -146,17 +147,12 @@ def prepare_ring(
     drivers: str = "paper",
 ) -> Prepared:
     """The rings: our route file, the junction with the paper's clearances."""
-    from signalsight.sim.junction import read_junction
-
     greens = fixed_greens_s or design_greens_s(scenario, network, qmax_veh_h, rules)
     laps = laps_needed(duration_s, min(network.loop_lengths_m), SPEED_LIMIT_MS)
     placements = place_vehicles(scenario, network.loops, laps=laps, seed=seed)
     routes = write_ring_routes(placements, workdir / f"vehicles-{os.getpid()}.rou.xml", drivers)
-    junction = read_junction(network.net_file, JUNCTION_ID).with_clearances(
-        rules.amber_s, rules.all_red_s
-    )
+    junction, views, exits = _ring_junction(str(network.net_file), rules.amber_s, rules.all_red_s)
     lanes = tuple(a.lane_id for a in network.approaches)
-    views = _views(network.net_file, junction)
     return Prepared(
         name=scenario.label or f"{scenario.left}/{scenario.right}",
         kind="ring",
@@ -180,10 +176,23 @@ def prepare_ring(
         measured_from_s=0.0,
         lane_names={a.lane_id: a.name for a in network.approaches},
         views=views,
-        exit_shapes=_exit_shapes(network.net_file, junction),
+        exit_shapes=dict(exits),
         camera_node=JUNCTION_ID,
         ring=scenario,
     )
+
+
+@functools.lru_cache(maxsize=8)
+def _ring_junction(
+    net_file: str, amber_s: float, all_red_s: float
+) -> tuple[Junction, tuple[LaneView, ...], tuple[tuple[str, tuple[tuple[float, float], ...]], ...]]:
+    """The rings' junction, camera views and exit stretches, read once per process (every ring
+    run of a sweep has the same net)."""
+    from signalsight.sim.junction import read_junction
+
+    junction = read_junction(Path(net_file), JUNCTION_ID).with_clearances(amber_s, all_red_s)
+    exits = tuple(_exit_shapes(Path(net_file), junction).items())
+    return junction, _views(Path(net_file), junction), exits
 
 
 def _views(net_file: Path, junction: Junction) -> tuple[LaneView, ...]:
