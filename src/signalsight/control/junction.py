@@ -315,11 +315,6 @@ class Junction:
                 chars.append("r")
         return "".join(chars)
 
-    def check_stage(self, stage: int) -> int:
-        if isinstance(stage, bool) or not isinstance(stage, int) or not 0 <= stage < self.n_stages:
-            raise ValueError(f"expected a stage in 0..{self.n_stages - 1}, got {stage!r}")
-        return stage
-
     # -- variants --------------------------------------------------------------------------------
     def with_clearances(self, amber_s: float, all_red_s: float) -> Junction:
         """The same junction with every stage's amber and all-red set (the paper's 4 s and 2 s)."""

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from signalsight.experiments.paper import PaperGroup, find_group
-from signalsight.sim.netscenario import NetScenario, load_sumocfg
+from signalsight.sim.netscenario import NetScenario, open_net_scenario
 from signalsight.sim.runner import RunConfig, RunResult, run
 from signalsight.sim.scenario import RingScenario
 
@@ -106,38 +106,18 @@ def scenario_from_options(
             )
         label = paper_group.group if paper_group else ""
         return ScenarioChoice(RingScenario(left, right, label=label), paper_group)
-    if sumocfg is not None and net is not None:
-        raise ValueError("give either --sumocfg or --net/--routes, not both")
-    if sumocfg is not None:
-        if routes or additional:
-            raise ValueError("--routes and --additional come from the sumocfg; give --net instead")
-        scenario = load_sumocfg(sumocfg, tls_id=tls, begin_s=begin, end_s=end, warmup_s=warmup)
-    else:
-        if not routes:
-            raise ValueError("--net needs --routes FILE (the vehicles to simulate)")
-        start = 0.0 if begin is None else begin
-        scenario = NetScenario(
-            net_file=Path(net),  # type: ignore[arg-type]
-            route_files=tuple(routes),
-            additional_files=tuple(additional),
-            tls_id=tls,
-            begin_s=start,
-            end_s=3600.0 if end is None else end,
-            warmup_s=warmup,
-        )
-    if duration is not None and end is None:
-        scenario = NetScenario(
-            scenario.net_file,
-            scenario.route_files,
-            scenario.additional_files,
-            scenario.tls_id,
-            scenario.begin_s,
-            scenario.begin_s + duration,
-            scenario.warmup_s,
-            scenario.name,
-            scenario.sumocfg,
-        )
-    return ScenarioChoice(scenario.check(), None)
+    scenario = open_net_scenario(
+        sumocfg=sumocfg,
+        net=net,
+        routes=routes,
+        additional=additional,
+        tls=tls,
+        begin=begin,
+        end=end,
+        warmup=warmup,
+        duration=duration,
+    )
+    return ScenarioChoice(scenario, None)
 
 
 def net_row(result: RunResult) -> dict[str, Any]:

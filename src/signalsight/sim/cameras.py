@@ -16,12 +16,12 @@ from types import ModuleType
 
 import numpy as np
 
+from signalsight.sim.junction import read_net
 from signalsight.sim.lanes import (
     approach_lanes,
     centre_line,
     compass_side,
     lane_geometries,
-    read_net,
     road_scene,
 )
 from signalsight.vision.camera import (

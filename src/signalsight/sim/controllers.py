@@ -89,14 +89,18 @@ class ControllerSpec:
     camera_input: str | None = "stop-line counts"
     options: Mapping[str, Any] = field(default_factory=dict)
 
-    def params(self, options: Mapping[str, Any]) -> ActuatedParams | DelayBasedParams:
-        """SUMO parameters of a SUMO logic from ``options``."""
+    def check_options(self, options: Mapping[str, Any]) -> None:
+        """Raise a one-line ``ValueError`` for an option the controller does not have."""
         unknown = sorted(set(options) - set(self.options))
         if unknown:
             raise ValueError(
                 f"controller {self.name!r} has no option {unknown[0]!r}: expected one of "
                 f"{', '.join(self.options) or 'none'}"
             )
+
+    def params(self, options: Mapping[str, Any]) -> ActuatedParams | DelayBasedParams:
+        """SUMO parameters of a SUMO logic from ``options``."""
+        self.check_options(options)
         merged = {**self.options, **options}
         if self.sumo_logic == "actuated":
             return ActuatedParams(**merged)
@@ -104,17 +108,14 @@ class ControllerSpec:
 
 
 def _fixed(ctx: ControllerContext) -> Controller:
-    _no_options("fixed", ctx)
     return FixedTimeController(ctx.fixed_greens_s, tick_s=ctx.tick_s)
 
 
 def _webster_fixed(ctx: ControllerContext) -> Controller:
-    _no_options("webster-fixed", ctx)
     return FixedTimeController(ctx.demand_greens_s, tick_s=ctx.tick_s)
 
 
 def _smart(ctx: ControllerContext) -> Controller:
-    _no_options("smart", ctx)
     j = ctx.junction
     roads = tuple(j.critical_lanes(k) for k in range(j.n_stages))
     return WebsterController(
@@ -148,12 +149,8 @@ def stage_movements(junction: Junction) -> tuple[tuple[tuple[str, str], ...], ..
 
 
 def _max_pressure(ctx: ControllerContext) -> Controller:
-    unknown = sorted(set(ctx.options) - {"hold_s", "max_green_s"})
-    if unknown:
-        raise ValueError(
-            f"controller 'max-pressure' has no option {unknown[0]!r}: expected hold_s, max_green_s"
-        )
-    hold = float(ctx.options.get("hold_s", ctx.rules.min_green_s))
+    hold = ctx.options.get("hold_s")
+    hold = ctx.rules.min_green_s if hold is None else float(hold)
     top = ctx.options.get("max_green_s")
     return MaxPressureController(
         MaxPressureConfig(
@@ -162,11 +159,6 @@ def _max_pressure(ctx: ControllerContext) -> Controller:
             max_green_s=None if top is None else float(top),
         )
     )
-
-
-def _no_options(name: str, ctx: ControllerContext) -> None:
-    if ctx.options:
-        raise ValueError(f"controller {name!r} takes no options, got {sorted(ctx.options)}")
 
 
 CONTROLLERS: dict[str, ControllerSpec] = {

@@ -14,29 +14,36 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 from signalsight.control.junction import MAX_STAGES, ConflictMatrix, Junction, Stage
 from signalsight.control.state import SignalState
 
-__all__ = ["SumoSignalHead", "list_traffic_lights", "read_junction", "tls_node_ids"]
+__all__ = ["SumoSignalHead", "read_junction", "read_net"]
 
 
-def _read_net(net_file: Path):
+@functools.lru_cache(maxsize=4)
+def _parse_net(path: str, mtime_ns: int) -> Any:
     import sumolib
 
     try:
-        return sumolib.net.readNet(str(net_file), withInternal=True, withPrograms=True)
+        return sumolib.net.readNet(path, withInternal=True, withPrograms=True)
     except Exception as exc:  # sumolib raises whatever its XML parser raised
-        raise ValueError(f"{net_file}: not a SUMO network ({type(exc).__name__}: {exc})") from None
+        raise ValueError(f"{path}: not a SUMO network ({type(exc).__name__}: {exc})") from None
 
 
-def list_traffic_lights(net_file: Path) -> list[str]:
-    """The traffic light ids of a network."""
-    return sorted(t.getID() for t in _read_net(Path(net_file)).getTrafficLights())
+def read_net(net_file: Path) -> Any:
+    """A SUMO network as sumolib reads it (internal lanes and programs included), parsed once
+    per process while the file is unchanged; callers only read it."""
+    path = Path(net_file)
+    if not path.is_file():
+        raise ValueError(f"network {path} does not exist")
+    return _parse_net(str(path.resolve()), path.stat().st_mtime_ns)
 
 
 def _pick_tls(net, net_file: Path, tls_id: str | None) -> str:
@@ -106,13 +113,6 @@ def _stages(phases: list[_Phase], tls_id: str, program_id: str, min_amber_s: flo
     return stages
 
 
-def tls_node_ids(net_file: Path, tls_id: str) -> list[str]:
-    """The junction (node) ids a traffic light controls."""
-    net = _read_net(Path(net_file))
-    tls = net.getTLS(_pick_tls(net, net_file, tls_id))
-    return sorted({c[0].getEdge().getToNode().getID() for c in tls.getConnections()})
-
-
 def read_junction(
     net_file: Path,
     tls_id: str | None = None,
@@ -136,7 +136,7 @@ def read_junction(
             conflicting links green together.
     """
     net_file = Path(net_file)
-    net = _read_net(net_file)
+    net = read_net(net_file)
     tls_id = _pick_tls(net, net_file, tls_id)
     tls = net.getTLS(tls_id)
     n = max((c[2] for c in tls.getConnections()), default=-1) + 1

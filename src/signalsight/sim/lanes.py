@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from signalsight.sim.junction import read_net
 from signalsight.vision.camera import LaneGeometry, lane_point_from_end, polyline_length_m
 from signalsight.vision.render import RoadScene
 
@@ -19,7 +20,6 @@ __all__ = [
     "centre_line",
     "compass_side",
     "lane_geometries",
-    "read_net",
     "road_scene",
 ]
 
@@ -33,12 +33,6 @@ def compass_side(direction_xy: Sequence[float]) -> str:
     dx, dy = -float(direction_xy[0]), -float(direction_xy[1])
     bearing = math.degrees(math.atan2(dx, dy)) % 360.0
     return ("north", "east", "south", "west")[int(((bearing + 45.0) % 360.0) // 90.0)]
-
-
-def read_net(net_file: Path):
-    import sumolib
-
-    return sumolib.net.readNet(str(net_file), withInternal=True)
 
 
 def _shape(lane) -> list[tuple[float, float]]:

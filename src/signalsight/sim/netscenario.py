@@ -13,12 +13,12 @@ import itertools
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from signalsight.control.junction import Junction
 
-__all__ = ["NetScenario", "lane_demand_veh_h", "load_sumocfg"]
+__all__ = ["NetScenario", "lane_demand_veh_h", "load_sumocfg", "open_net_scenario"]
 
 DEFAULT_BEGIN_S = 0.0
 DEFAULT_END_S = 3600.0
@@ -176,6 +176,52 @@ def load_sumocfg(
         name=path.name.removesuffix(".sumocfg"),
         sumocfg=path.resolve(),
     )
+
+
+def open_net_scenario(
+    *,
+    sumocfg: Path | None = None,
+    net: Path | None = None,
+    routes: Sequence[Path] = (),
+    additional: Sequence[Path] = (),
+    tls: str | None = None,
+    begin: float | None = None,
+    end: float | None = None,
+    warmup: float = 0.0,
+    duration: float | None = None,
+    name: str = "",
+) -> NetScenario:
+    """A checked :class:`NetScenario` from a sumocfg or a net with routes, the way ``simulate``
+    and ``compare`` take them: ``begin`` / ``end`` override the period (default: the sumocfg's,
+    else 0 and 3600 s); ``duration`` sets ``end = begin + duration`` when ``end`` is not given.
+
+    Raises:
+        ValueError: both or neither of sumocfg and net, routes beside a sumocfg, a net without
+            routes, or what :meth:`NetScenario.check` finds.
+    """
+    if (sumocfg is None) == (net is None):
+        raise ValueError("give either --sumocfg or --net/--routes, not both")
+    if sumocfg is not None:
+        if routes or additional:
+            raise ValueError("--routes and --additional come from the sumocfg; give --net instead")
+        scenario = load_sumocfg(sumocfg, tls_id=tls, begin_s=begin, end_s=end, warmup_s=warmup)
+    else:
+        if not routes:
+            raise ValueError("--net needs --routes FILE (the vehicles to simulate)")
+        scenario = NetScenario(
+            net_file=Path(net),  # type: ignore[arg-type]
+            route_files=tuple(routes),
+            additional_files=tuple(additional),
+            tls_id=tls,
+            begin_s=DEFAULT_BEGIN_S if begin is None else begin,
+            end_s=DEFAULT_END_S if end is None else end,
+            warmup_s=warmup,
+        )
+    if duration is not None and end is None:
+        scenario = replace(scenario, end_s=scenario.begin_s + duration)
+    if name:
+        scenario = replace(scenario, name=name)
+    return scenario.check()
 
 
 def _depart_times(el: ET.Element, end_s: float) -> list[float]:

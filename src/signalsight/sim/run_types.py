@@ -90,8 +90,9 @@ class RunConfig:
         if not (math.isfinite(self.min_all_red_s) and self.min_all_red_s >= 0):
             raise ValueError(f"--min-all-red must be >= 0 s, got {self.min_all_red_s}")
         flow_ratio(0.0, self.qmax_veh_h)
+        spec.check_options(dict(self.controller_options))
         if spec.sumo_logic is not None:
-            spec.params(dict(self.controller_options))  # validates the options
+            spec.params(dict(self.controller_options))  # validates the values too
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,6 @@ class RunResult:
     vision: dict[str, Any] | None = None
     left: int | None = None
     right: int | None = None
-    kind: str = "ring"
     junction: dict[str, Any] = field(default_factory=dict)
     controller_params: dict[str, Any] = field(default_factory=dict)
     period_s: tuple[float, float] = (0.0, 0.0)

@@ -228,7 +228,6 @@ def simulate(
         guard_refusals=[r.to_dict() for r in guard.refusals + guard.faults],
         left=None if ring is None else ring.left,
         right=None if ring is None else ring.right,
-        kind=prepared.kind,
         junction=junction_summary(prepared),
         controller_params=controller_params,
         period_s=(prepared.begin_s, end_s),

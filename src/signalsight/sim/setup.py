@@ -13,7 +13,6 @@ run loop (:mod:`signalsight.sim.runner`) serves both:
 
 from __future__ import annotations
 
-import functools
 import itertools
 import math
 import os
@@ -22,6 +21,7 @@ from pathlib import Path
 
 from signalsight.control.junction import Junction
 from signalsight.control.timing import TimingRules
+from signalsight.sim.junction import read_junction, read_net
 from signalsight.sim.netscenario import NetScenario, lane_demand_veh_h
 from signalsight.sim.network import JUNCTION_ID, SPEED_LIMIT_MS, TwoRingNetwork
 from signalsight.sim.scenario import RingScenario, laps_needed, place_vehicles, split_even
@@ -47,7 +47,6 @@ class Prepared:
 
     Attributes:
         name: the scenario's label.
-        kind: ``ring`` (per-pass metrics) or ``net`` (per-vehicle metrics).
         net_file: the network.
         sumo_args: SUMO's file and period arguments.
         tls_id: the traffic light.
@@ -68,7 +67,6 @@ class Prepared:
     """
 
     name: str
-    kind: str
     net_file: Path
     sumo_args: tuple[str, ...]
     tls_id: str
@@ -86,6 +84,11 @@ class Prepared:
     camera_node: str | None = None
     additional: tuple[Path, ...] = ()
     ring: RingScenario | None = None
+
+    @property
+    def kind(self) -> str:
+        """``ring`` (per-pass metrics) or ``net`` (per-vehicle metrics)."""
+        return "net" if self.ring is None else "ring"
 
 
 def design_greens_s(
@@ -151,11 +154,12 @@ def prepare_ring(
     laps = laps_needed(duration_s, min(network.loop_lengths_m), SPEED_LIMIT_MS)
     placements = place_vehicles(scenario, network.loops, laps=laps, seed=seed)
     routes = write_ring_routes(placements, workdir / f"vehicles-{os.getpid()}.rou.xml", drivers)
-    junction, views, exits = _ring_junction(str(network.net_file), rules.amber_s, rules.all_red_s)
+    junction = read_junction(network.net_file, JUNCTION_ID).with_clearances(
+        rules.amber_s, rules.all_red_s
+    )
     lanes = tuple(a.lane_id for a in network.approaches)
     return Prepared(
         name=scenario.label or f"{scenario.left}/{scenario.right}",
-        kind="ring",
         net_file=network.net_file,
         sumo_args=(
             "--net-file",
@@ -175,32 +179,16 @@ def prepare_ring(
         end_s=duration_s,
         measured_from_s=0.0,
         lane_names={a.lane_id: a.name for a in network.approaches},
-        views=views,
-        exit_shapes=dict(exits),
+        views=_views(network.net_file, junction),
+        exit_shapes=_exit_shapes(network.net_file, junction),
         camera_node=JUNCTION_ID,
         ring=scenario,
     )
 
 
-@functools.lru_cache(maxsize=8)
-def _ring_junction(
-    net_file: str, amber_s: float, all_red_s: float
-) -> tuple[Junction, tuple[LaneView, ...], tuple[tuple[str, tuple[tuple[float, float], ...]], ...]]:
-    """The rings' junction, camera views and exit stretches, read once per process (every ring
-    run of a sweep has the same net)."""
-    from signalsight.sim.junction import read_junction
-
-    junction = read_junction(Path(net_file), JUNCTION_ID).with_clearances(amber_s, all_red_s)
-    exits = tuple(_exit_shapes(Path(net_file), junction).items())
-    return junction, _views(Path(net_file), junction), exits
-
-
 def _views(net_file: Path, junction: Junction) -> tuple[LaneView, ...]:
-    """What the cameras see: each approach lane's last ``VIEW_M`` (with its loop position set
-    later), each exit lane's first ``VIEW_M``."""
-    import sumolib
-
-    net = sumolib.net.readNet(str(net_file))
+    """What the cameras see: each approach lane's last ``VIEW_M``, each exit lane's first."""
+    net = read_net(net_file)
     views = []
     for lane_id in junction.lanes:
         length = net.getLane(lane_id).getLength()
@@ -232,9 +220,7 @@ def _first_stretch(
 
 
 def _exit_shapes(net_file: Path, junction: Junction) -> dict[str, tuple[tuple[float, float], ...]]:
-    import sumolib
-
-    net = sumolib.net.readNet(str(net_file))
+    net = read_net(net_file)
     return {
         lane_id: _first_stretch(
             tuple((float(x), float(y)) for x, y, *_ in net.getLane(lane_id).getShape()), VIEW_M
@@ -253,8 +239,6 @@ def prepare_net(
     base_rules: TimingRules | None = None,
 ) -> Prepared:
     """A user's net: the traffic light's own program and the scenario's files."""
-    from signalsight.sim.junction import read_junction
-
     scenario.check()
     junction = read_junction(
         scenario.net_file, scenario.tls_id, min_amber_s=min_amber_s, min_all_red_s=min_all_red_s
@@ -280,10 +264,9 @@ def prepare_net(
             f"--greens expects {junction.n_stages} green times (one per stage of "
             f"{junction.name!r}), got {len(fixed_greens_s)}"
         )
-    demand = lane_demand_veh_h(scenario, junction)
+    demand = lane_demand_veh_h(scenario, junction, net=read_net(scenario.net_file))
     return Prepared(
         name=scenario.name,
-        kind="net",
         net_file=scenario.net_file,
         sumo_args=tuple(scenario.sumo_args()),
         tls_id=junction.name,

@@ -85,21 +85,20 @@ def register(*, app: typer.Typer) -> None:
         from rich.console import Console
 
         from signalsight.cli import _progress, err
-        from signalsight.experiments.compare.core import check_controllers, compare
+        from signalsight.experiments.compare.core import check_request, compare
         from signalsight.experiments.compare.report import rich_table, write_outputs
         from signalsight.experiments.compare.scenarios import parse_scenarios
         from signalsight.experiments.compare.tasks import Store
 
         names_list = [c.strip() for c in controllers.split(",") if c.strip()]
-        check_controllers(names_list, reference)
-        if seeds <= 0:
-            raise ValueError(f"--seeds must be >= 1, got {seeds}")
-        if tune_seeds < 0:
-            raise ValueError(f"--tune-seeds must be >= 0, got {tune_seeds}")
-        if sensor not in ("truth", "vision"):
-            raise ValueError(f"--sensor must be 'truth' or 'vision', got {sensor!r}")
-        if workers < 0:
-            raise ValueError(f"--workers must be >= 0, got {workers}")
+        check_request(  # before anything is written to --out
+            names_list,
+            reference,
+            seeds=seeds,
+            tune_seeds=tune_seeds,
+            sensor=sensor,
+            workers=workers,
+        )
         specs = parse_scenarios(scenarios)
         store = Store(out) if out is not None else None
         with _progress() as bar:

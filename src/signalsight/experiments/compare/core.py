@@ -13,7 +13,12 @@ import numpy as np
 
 from signalsight.experiments.compare.engine import Failure, run_tasks
 from signalsight.experiments.compare.scenarios import ScenarioSpec
-from signalsight.experiments.compare.stats import bootstrap_mean, holm, paired_difference
+from signalsight.experiments.compare.stats import (
+    bootstrap_mean,
+    holm,
+    paired_difference,
+    sign_flip_p,
+)
 from signalsight.experiments.compare.tasks import BEST_FIXED, Store, Task, metric_of
 from signalsight.experiments.compare.tuning import (
     TUNE_SEED_BASE,
@@ -23,7 +28,7 @@ from signalsight.experiments.compare.tuning import (
     candidates,
 )
 
-__all__ = ["Comparison", "check_controllers", "compare"]
+__all__ = ["Comparison", "check_request", "compare"]
 
 Progress = Callable[[str, int, int, Task], None]
 
@@ -56,8 +61,16 @@ class Comparison:
         }
 
 
-def check_controllers(names: Sequence[str], reference: str) -> None:
-    """Raise a one-line ``ValueError`` for an unknown controller or reference."""
+def check_request(
+    names: Sequence[str],
+    reference: str,
+    *,
+    seeds: int = 1,
+    tune_seeds: int = 0,
+    sensor: str = "truth",
+    workers: int = 0,
+) -> None:
+    """Raise a one-line ``ValueError`` for an unknown controller or reference, or a bad count."""
     from signalsight.sim.controllers import CONTROLLERS
 
     known = [*CONTROLLERS, BEST_FIXED]
@@ -70,6 +83,14 @@ def check_controllers(names: Sequence[str], reference: str) -> None:
         raise ValueError(
             f"--reference {reference!r} must be one of --controllers ({', '.join(names)})"
         )
+    if seeds <= 0:
+        raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    if tune_seeds < 0:
+        raise ValueError(f"--tune-seeds must be >= 0, got {tune_seeds}")
+    if sensor not in ("truth", "vision"):
+        raise ValueError(f"--sensor must be 'truth' or 'vision', got {sensor!r}")
+    if workers < 0:
+        raise ValueError(f"--workers must be >= 0, got {workers}")
 
 
 def _tune(
@@ -145,11 +166,9 @@ def compare(
     progress: Progress | None = None,
 ) -> Comparison:
     """Tune, evaluate and summarise (see the package docstring)."""
-    check_controllers(controllers, reference)
-    if seeds <= 0 or tune_seeds < 0:
-        raise ValueError(
-            f"--seeds must be >= 1 and --tune-seeds >= 0, got {seeds} and {tune_seeds}"
-        )
+    check_request(
+        controllers, reference, seeds=seeds, tune_seeds=tune_seeds, sensor=sensor, workers=workers
+    )
     started = time.perf_counter()
     failures: list[Failure] = []
 
@@ -234,7 +253,7 @@ def _summarise(
                 tests.append((spec.name, [mine[s] for s in common], [ref[s] for s in common]))
         if not tests:
             continue
-        p_values = [paired_difference(a, b)[1] for _, a, b in tests]
+        p_values = [sign_flip_p([x - y for x, y in zip(a, b, strict=True)]) for _, a, b in tests]
         adjusted, levels = holm(p_values)
         for (scenario, a, b), p, p_adj, alpha in zip(
             tests, p_values, adjusted, levels, strict=True

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from signalsight.experiments.paper import PaperGroup, find_group, paper_groups
-from signalsight.sim.netscenario import NetScenario, load_sumocfg
+from signalsight.sim.netscenario import NetScenario, load_sumocfg, open_net_scenario
 from signalsight.sim.scenario import DRIVERS, RingScenario
 
 __all__ = ["ScenarioSpec", "four_arm_spec", "paper_specs", "parse_scenarios"]
@@ -123,27 +123,18 @@ class ScenarioSpec:
             return replace(
                 load_sumocfg(built.sumocfg, warmup_s=FOUR_ARM_WARMUP_S), name=self.name
             ).check()
-        if self.sumocfg is not None:
-            s = load_sumocfg(
-                self.sumocfg,
-                tls_id=self.tls,
-                begin_s=self.begin,
-                end_s=self.end,
-                warmup_s=self.warmup,
-            )
-        else:
-            s = NetScenario(
-                Path(self.net),  # type: ignore[arg-type]
-                self.routes,
-                self.additional,
-                self.tls,
-                0.0 if self.begin is None else self.begin,
-                3600.0 if self.end is None else self.end,
-                self.warmup,
-            )
-        if self.duration is not None and self.end is None:
-            s = replace(s, end_s=s.begin_s + self.duration)
-        return replace(s, name=self.name).check()
+        return open_net_scenario(
+            sumocfg=self.sumocfg,
+            net=self.net,
+            routes=self.routes,
+            additional=self.additional,
+            tls=self.tls,
+            begin=self.begin,
+            end=self.end,
+            warmup=self.warmup,
+            duration=self.duration,
+            name=self.name,
+        )
 
     def key(self) -> dict[str, Any]:
         """What identifies the scenario's runs: its fields and the content of its files."""

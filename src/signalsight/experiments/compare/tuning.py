@@ -1,6 +1,6 @@
 """Fair baselines: each tuned controller searches a stated grid of the same size on tuning seeds.
 
-The grids (:func:`candidates`), :data:`BUDGET` = 24 settings each (``best-fixed`` 25):
+The grids (:func:`candidates`), 24 settings each (``best-fixed`` 25):
 
 * ``best-fixed`` — cycle 40, 50, 60, 70, 80, 90, 100, 120 s × three splits of the green time:
   the Webster split of the scenario's demand (the rings: design flows; a net: its routes), and
@@ -27,9 +27,8 @@ from typing import Any
 from signalsight.experiments.compare.scenarios import ScenarioSpec
 from signalsight.experiments.compare.tasks import BEST_FIXED
 
-__all__ = ["BUDGET", "TUNED", "TUNE_SEED_BASE", "Candidate", "JunctionFacts", "candidates"]
+__all__ = ["TUNED", "TUNE_SEED_BASE", "Candidate", "JunctionFacts", "candidates"]
 
-BUDGET = 24
 TUNE_SEED_BASE = 1000
 TUNED = (BEST_FIXED, "actuated", "delay-based", "max-pressure")
 CYCLES_S = (40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 120.0)
