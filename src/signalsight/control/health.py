@@ -33,7 +33,7 @@ from enum import StrEnum
 from typing import Any
 
 from signalsight.control.eventlog import NULL_LOG, EventLog
-from signalsight.traffic.measurements import Measurements
+from signalsight.traffic.measurements import LaneApproach, Measurements
 
 __all__ = [
     "CheckedMeasurements",
@@ -353,12 +353,18 @@ class HealthMonitor:
         self._excluded = frozenset(excluded)
         counts = {lane: c for lane, c in good.items() if lane not in excluded}
         queue, gap = _view(raw, excluded)
+        approach = {
+            lane: a
+            for lane, a in (getattr(raw, "approach", None) or {}).items()
+            if lane not in excluded and isinstance(a, LaneApproach)
+        }
         return CheckedMeasurements(
             t_s=t_s,
             since_s=since,
             counts=counts,
             queue_veh=queue,
             gap_s=gap,
+            approach=approach,
             excluded=self._excluded,
         )
 

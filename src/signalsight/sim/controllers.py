@@ -2,7 +2,8 @@
 
 ``--controller NAME`` and the help texts come from :data:`CONTROLLERS`. Each entry has a *kind*:
 ``baseline`` (what practitioners run: fixed-time plans, SUMO's actuated and delay-based logics,
-max-pressure) or ``paper`` (the paper's smart controller). Controllers we write are built by a
+max-pressure), ``paper`` (the paper's smart controller) or ``ours`` (the camera controllers
+beyond the paper: look-ahead and SOTL). Controllers we write are built by a
 factory from a :class:`ControllerContext`; SUMO's own logics have ``sumo_logic`` set and are run
 by SUMO (see :mod:`signalsight.sim.programs`), the guard checking what they show.
 """
@@ -23,6 +24,8 @@ from signalsight.control.controllers import (
 )
 from signalsight.control.eventlog import NULL_LOG, EventLog
 from signalsight.control.junction import GREEN_CHARS, Junction
+from signalsight.control.lookahead import LookaheadConfig, LookaheadController
+from signalsight.control.sotl import SotlConfig, SotlController
 from signalsight.control.timing import TimingRules
 from signalsight.sim.programs import ActuatedParams, DelayBasedParams
 
@@ -70,7 +73,7 @@ class ControllerSpec:
 
     Attributes:
         name: what ``--controller`` takes.
-        kind: ``baseline`` or ``paper``.
+        kind: ``baseline``, ``paper`` or ``ours``.
         description: one line for ``--help`` and the README.
         make: builds our controller (``None`` for SUMO's logics).
         sumo_logic: ``actuated`` or ``delay_based``: SUMO runs the junction's stages with it.
@@ -161,6 +164,49 @@ def _max_pressure(ctx: ControllerContext) -> Controller:
     )
 
 
+def stage_approach_lanes(junction: Junction) -> tuple[tuple[str, ...], ...]:
+    """Per stage, the approach lanes its green serves."""
+    return tuple(
+        tuple(dict.fromkeys(a for a, _ in movements)) for movements in stage_movements(junction)
+    )
+
+
+def _option(ctx: ControllerContext, key: str, default: Any) -> Any:
+    value = ctx.options.get(key)
+    return default if value is None else value
+
+
+def _lookahead(ctx: ControllerContext) -> Controller:
+    j = ctx.junction
+    return LookaheadController(
+        LookaheadConfig(
+            stage_approach_lanes(j),
+            tuple(s.amber_s + s.all_red_s for s in j.stages),
+            min_green_s=float(_option(ctx, "min_green_s", ctx.rules.min_green_s)),
+            max_green_s=float(_option(ctx, "max_green_s", ctx.rules.max_green_s)),
+            headway_s=float(_option(ctx, "headway_s", 3600.0 / ctx.qmax_veh_h)),
+            start_lost_s=float(_option(ctx, "start_lost_s", 2.0)),
+            order=str(_option(ctx, "order", "free")),
+            max_wait_s=float(_option(ctx, "max_wait_s", 120.0)),
+            inputs=str(_option(ctx, "inputs", "cameras")),
+            predict_s=float(_option(ctx, "predict_s", 0.0)),
+            stop_s=float(_option(ctx, "stop_s", 0.0)),
+        )
+    )
+
+
+def _sotl(ctx: ControllerContext) -> Controller:
+    return SotlController(
+        SotlConfig(
+            stage_approach_lanes(ctx.junction),
+            theta=float(_option(ctx, "theta", 40.0)),
+            mu=int(_option(ctx, "mu", 3)),
+            r_m=float(_option(ctx, "r_m", 25.0)),
+            min_green_s=float(_option(ctx, "min_green_s", ctx.rules.min_green_s)),
+        )
+    )
+
+
 CONTROLLERS: dict[str, ControllerSpec] = {
     spec.name: spec
     for spec in (
@@ -220,6 +266,36 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             needs_queues=True,
             camera_input="vehicles in view",
             options={"hold_s": None, "max_green_s": None},
+        ),
+        ControllerSpec(
+            "lookahead",
+            "ours",
+            "schedule-driven look-ahead (after Surtrac): the greens that delay the queued and "
+            "approaching vehicles in view least",
+            make=_lookahead,
+            needs_queues=True,
+            camera_input="queues and approaching vehicles",
+            options={
+                "min_green_s": None,
+                "max_green_s": None,
+                "headway_s": None,
+                "start_lost_s": 2.0,
+                "order": "free",
+                "max_wait_s": 120.0,
+                "inputs": "cameras",
+                "predict_s": 0.0,
+                "stop_s": 0.0,
+            },
+        ),
+        ControllerSpec(
+            "sotl",
+            "ours",
+            "self-organising lights, SOTL-platoon (Gershenson; Cools et al.) on the vehicles in "
+            "view",
+            make=_sotl,
+            needs_queues=True,
+            camera_input="queues and approaching vehicles",
+            options={"theta": 40.0, "mu": 3, "r_m": 25.0, "min_green_s": None},
         ),
     )
 }

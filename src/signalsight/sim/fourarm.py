@@ -17,7 +17,13 @@ from pathlib import Path
 
 from signalsight.sim.network import sumo_binary
 
-__all__ = ["DEFAULT_DEMAND_VEH_H", "FourArmJunction", "build_four_arm"]
+__all__ = [
+    "BALANCED_DEMAND_VEH_H",
+    "DEFAULT_DEMAND_VEH_H",
+    "PEAK_PROFILE",
+    "FourArmJunction",
+    "build_four_arm",
+]
 
 TLS_ID = "C"
 ARMS = {"N": (0.0, 1.0), "E": (1.0, 0.0), "S": (0.0, -1.0), "W": (-1.0, 0.0)}
@@ -32,6 +38,15 @@ DEFAULT_DEMAND_VEH_H: dict[tuple[str, str], float] = {
     **{(a, _LEFT[a]): (110.0 if a in "NS" else 70.0) for a in ARMS},
     **{(a, _RIGHT[a]): (90.0 if a in "NS" else 60.0) for a in ARMS},
 }
+
+# a junction the controllers were not tuned on: both roads alike, more turning
+BALANCED_DEMAND_VEH_H: dict[tuple[str, str], float] = {
+    **{(a, _STRAIGHT[a]): 400.0 for a in ARMS},
+    **{(a, _LEFT[a]): 120.0 for a in ARMS},
+    **{(a, _RIGHT[a]): 80.0 for a in ARMS},
+}
+# a peak that rises and falls: demand multipliers over equal slices of the period (mean 1)
+PEAK_PROFILE = (0.5, 0.8, 1.2, 1.5, 1.2, 0.8)
 
 
 @dataclass(frozen=True)
@@ -57,8 +72,12 @@ def build_four_arm(
     arm_m: float = 300.0,
     demand_veh_h: dict[tuple[str, str], float] | None = None,
     end_s: float = 3600.0,
+    profile: tuple[float, ...] = (1.0,),
 ) -> FourArmJunction:
     """Write and build the junction (netconvert) with its Poisson demand and a ``.sumocfg``.
+
+    ``profile`` multiplies the demand over equal slices of the period (``PEAK_PROFILE``: a peak
+    that rises and falls).
 
     Raises:
         RuntimeError: netconvert is missing or fails.
@@ -120,14 +139,25 @@ def build_four_arm(
     if proc.returncode != 0:
         raise RuntimeError(f"netconvert failed ({proc.returncode}): {proc.stderr.strip()[:500]}")
     rou = ["<routes>", '  <vType id="car" vClass="passenger"/>']
-    for (frm, to), rate in sorted(demand.items()):
-        if rate <= 0:
-            continue
-        rou.append(
-            f'  <flow id="{frm}{to}" type="car" begin="0" end="{end_s:g}" '
-            f'period="exp({rate / 3600.0:.6f})" from="{frm}{TLS_ID}" to="{TLS_ID}{to}" '
-            'departLane="best" departSpeed="max"/>'
-        )
+    if not profile or any(not m >= 0 for m in profile):
+        raise ValueError(f"expected demand multipliers >= 0, got {profile}")
+    slice_s = end_s / len(profile)
+    flows = []
+    for i, m in enumerate(profile):
+        for (frm, to), rate in sorted(demand.items()):
+            if rate * m <= 0:
+                continue
+            suffix = "" if len(profile) == 1 else f"_{i}"
+            flows.append(
+                (
+                    i * slice_s,
+                    f'  <flow id="{frm}{to}{suffix}" type="car" begin="{i * slice_s:g}" '
+                    f'end="{(i + 1) * slice_s:g}" period="exp({rate * m / 3600.0:.6f})" '
+                    f'from="{frm}{TLS_ID}" to="{TLS_ID}{to}" departLane="best" '
+                    'departSpeed="max"/>',
+                )
+            )
+    rou += [line for _, line in sorted(flows, key=lambda f: f[0])]
     rou.append("</routes>")
     route_file = _write(out / "four_arm.rou.xml", rou)
     cfg = _write(

@@ -13,7 +13,14 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from types import ModuleType
 
-from signalsight.traffic.measurements import Measurements, PendingCounts
+from signalsight.traffic.measurements import (
+    HALT_SPEED_M_S,
+    STOP_ZONE_M,
+    Approaching,
+    LaneApproach,
+    Measurements,
+    PendingCounts,
+)
 
 __all__ = ["GroundTruthSensor", "LaneExitCounter", "LaneView", "edge_of"]
 
@@ -87,7 +94,9 @@ class GroundTruthSensor:
     Args:
         sumo: the libsumo module.
         lanes: the approach lanes to count.
-        views: lanes whose vehicles in view to report (``Measurements.queue_veh``).
+        views: lanes whose vehicles in view to report (``Measurements.queue_veh``); on the
+            counted (approach) lanes among them also what a camera sees of the approach
+            (``Measurements.approach``: queue, approaching vehicles, occupancy, last crossing).
     """
 
     name = "truth"
@@ -98,6 +107,8 @@ class GroundTruthSensor:
         self._sumo = sumo
         self._counter = LaneExitCounter(lanes)
         self._views = tuple(views)
+        counted = set(self._counter.lanes)
+        self._approach_views = tuple(v for v in self._views if v.lane_id in counted)
         self.reset()
 
     @property
@@ -111,6 +122,10 @@ class GroundTruthSensor:
     def reset(self) -> None:
         self._counter.reset()
         self._pending = PendingCounts(self._counter.lanes)
+        self._steps = 0
+        self._occupied = dict.fromkeys(self._counter.lanes, 0)
+        self._last_crossing: dict[str, float] = {}
+        self._lengths: dict[str, float] = {}
 
     def _crossed(self, lane: str, vehicle: str) -> bool:
         if vehicle in self._arrived:
@@ -127,8 +142,56 @@ class GroundTruthSensor:
         counts = self._counter.update(
             {lane: lane_ids(lane) for lane in self._counter.lanes}, self._crossed
         )
+        now_s: float | None = None
         for lane, c in counts.items():
             self._pending.add(lane, c)
+            if c:
+                now_s = self._sumo.simulation.getTime() if now_s is None else now_s
+                self._last_crossing[lane] = now_s
+        if self._approach_views:
+            self._steps += 1
+            pos = self._sumo.vehicle.getLanePosition
+            for view in self._approach_views:
+                near = self._length(view.lane_id) - STOP_ZONE_M
+                if any(pos(v) >= near for v in lane_ids(view.lane_id)):
+                    self._occupied[view.lane_id] += 1
+
+    def _length(self, lane: str) -> float:
+        length = self._lengths.get(lane)
+        if length is None:
+            length = self._lengths[lane] = float(self._sumo.lane.getLength(lane))
+        return length
+
+    def approach(self, t_s: float) -> dict[str, LaneApproach]:
+        """What a camera sees of each counted lane in view now (the truth sensor's fields)."""
+        veh = self._sumo.vehicle
+        out: dict[str, LaneApproach] = {}
+        steps = max(self._steps, 1)
+        for view in self._approach_views:
+            length = self._length(view.lane_id)
+            halted, queue_m, moving = 0, 0.0, []
+            for v in self._sumo.lane.getLastStepVehicleIDs(view.lane_id):
+                p = veh.getLanePosition(v)
+                if not view.start_m <= p <= view.end_m:
+                    continue
+                d = max(length - p, 0.0)
+                speed = veh.getSpeed(v)
+                if speed < HALT_SPEED_M_S:
+                    halted += 1
+                    queue_m = max(queue_m, d + veh.getLength(v))
+                else:
+                    moving.append(Approaching(d, speed))
+            last = self._last_crossing.get(view.lane_id)
+            out[view.lane_id] = LaneApproach(
+                halted_veh=halted,
+                queue_m=queue_m,
+                approaching=tuple(sorted(moving, key=lambda a: a.distance_m)),
+                occupancy=min(self._occupied[view.lane_id] / steps, 1.0),
+                since_crossing_s=float("inf") if last is None else max(t_s - last, 0.0),
+            )
+            self._occupied[view.lane_id] = 0
+        self._steps = 0
+        return out
 
     def view(self) -> dict[str, int]:
         """Vehicles in view per lane now."""
@@ -144,4 +207,4 @@ class GroundTruthSensor:
     def read(self, t_s: float) -> Measurements:
         if not self._views:
             return self._pending.take(t_s)
-        return self._pending.take(t_s, queue_veh=self.view())
+        return self._pending.take(t_s, queue_veh=self.view(), approach=self.approach(t_s))

@@ -8,12 +8,82 @@ it lives here, below both ``control`` and ``vision``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Protocol, runtime_checkable
 
-__all__ = ["Measurements", "PendingCounts", "Sensor"]
+__all__ = [
+    "HALT_SPEED_M_S",
+    "STOP_ZONE_M",
+    "Approaching",
+    "LaneApproach",
+    "Measurements",
+    "PendingCounts",
+    "Sensor",
+]
+
+HALT_SPEED_M_S = 1.0  # slower than this, a vehicle in view is in the queue (both sensors)
+STOP_ZONE_M = 6.0  # the zone before the stop line whose occupancy is reported
+
+
+@dataclass(frozen=True)
+class Approaching:
+    """A moving vehicle in view of an approach lane.
+
+    Attributes:
+        distance_m: from its front to the stop line, metres (>= 0).
+        speed_m_s: its speed towards the stop line, m/s (>= ``HALT_SPEED_M_S``).
+
+    >>> Approaching(30.0, 10.0).eta_s
+    3.0
+    """
+
+    distance_m: float
+    speed_m_s: float
+
+    @property
+    def eta_s(self) -> float:
+        """Estimated arrival at the stop line at the current speed, seconds from the read."""
+        return self.distance_m / max(self.speed_m_s, HALT_SPEED_M_S)
+
+
+@dataclass(frozen=True)
+class LaneApproach:
+    """What a camera (or the truth sensor) sees of one approach lane at a read.
+
+    Attributes:
+        halted_veh: vehicles in view slower than ``HALT_SPEED_M_S`` (the queue).
+        queue_m: from the stop line to the far end of the last halted vehicle's position, metres
+            (0 without a queue).
+        approaching: the moving vehicles in view, nearest first.
+        occupancy: fraction of the interval since the previous read during which a vehicle was
+            within ``STOP_ZONE_M`` of the stop line (0..1).
+        since_crossing_s: seconds since a vehicle last crossed the stop line (``inf``: none yet).
+    """
+
+    halted_veh: int = 0
+    queue_m: float = 0.0
+    approaching: tuple[Approaching, ...] = ()
+    occupancy: float = 0.0
+    since_crossing_s: float = math.inf
+
+    def __post_init__(self) -> None:
+        if isinstance(self.halted_veh, bool) or not isinstance(self.halted_veh, int):
+            raise ValueError(f"halted_veh must be an integer >= 0, got {self.halted_veh!r}")
+        if self.halted_veh < 0 or not self.queue_m >= 0:
+            raise ValueError(
+                f"queue must be >= 0, got {self.halted_veh} vehicles over {self.queue_m} m"
+            )
+        if not 0.0 <= self.occupancy <= 1.0:
+            raise ValueError(f"occupancy must be in [0, 1], got {self.occupancy!r}")
+        if not self.since_crossing_s >= 0:
+            raise ValueError(f"since_crossing_s must be >= 0, got {self.since_crossing_s!r}")
+
+    @property
+    def etas_s(self) -> tuple[float, ...]:
+        return tuple(a.eta_s for a in self.approaching)
 
 
 @dataclass(frozen=True)
@@ -29,6 +99,8 @@ class Measurements:
             the junction (the max-pressure controller's queues); lanes not seen are absent.
         gap_s: per approach lane, seconds since a vehicle was last over the lane's detection
             zone (0 while one is on it; a virtual induction loop for gap-based actuation).
+        approach: per approach lane in view, its queue, approaching vehicles, stop-zone
+            occupancy and time since the last crossing (:class:`LaneApproach`).
     """
 
     t_s: float
@@ -36,6 +108,7 @@ class Measurements:
     counts: Mapping[str, int] = field(default_factory=dict)
     queue_veh: Mapping[str, int] = field(default_factory=dict)
     gap_s: Mapping[str, float] = field(default_factory=dict)
+    approach: Mapping[str, LaneApproach] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.t_s < self.since_s:
@@ -55,6 +128,7 @@ class Measurements:
         object.__setattr__(self, "counts", MappingProxyType(dict(self.counts)))
         object.__setattr__(self, "queue_veh", MappingProxyType(dict(self.queue_veh)))
         object.__setattr__(self, "gap_s", MappingProxyType(dict(self.gap_s)))
+        object.__setattr__(self, "approach", MappingProxyType(dict(self.approach)))
 
     @property
     def total(self) -> int:
@@ -91,6 +165,7 @@ class PendingCounts:
         *,
         queue_veh: Mapping[str, int] | None = None,
         gap_s: Mapping[str, float] | None = None,
+        approach: Mapping[str, LaneApproach] | None = None,
     ) -> Measurements:
         """The counts since the previous take (the first take's interval is empty), with the
         sensor's view at ``t_s``."""
@@ -101,6 +176,7 @@ class PendingCounts:
             counts=self._pending,
             queue_veh=queue_veh or {},
             gap_s=gap_s or {},
+            approach=approach or {},
         )
         self._pending = dict.fromkeys(self.lanes, 0)
         self._last_read_s = t_s

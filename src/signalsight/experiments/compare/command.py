@@ -14,6 +14,7 @@ __all__ = ["register"]
 
 
 def register(*, app: typer.Typer) -> None:
+    from signalsight.experiments.compare.tuning import TUNED
     from signalsight.sim.controllers import CONTROLLERS
 
     names = ", ".join([*CONTROLLERS, "best-fixed"])
@@ -25,19 +26,21 @@ def register(*, app: typer.Typer) -> None:
             typer.Option(
                 "--scenarios",
                 help="Comma-separated: 'paper' (the eight groups), 'four-arm' (the test junction, "
-                "1800 s, 300 s warm-up), paper group names, or FILE.toml ([[scenario]] tables).",
+                "1800 s, 300 s warm-up), 'four-arm-balanced' / 'four-arm-peak' (its roads alike; "
+                "a peak that rises and falls), paper group names, or FILE.toml ([[scenario]] "
+                "tables).",
             ),
         ] = "paper",
         controllers: Annotated[
             str, typer.Option("--controllers", help=f"Comma-separated, of: {names}.")
-        ] = "fixed,best-fixed,actuated,delay-based,max-pressure,smart",
+        ] = "fixed,best-fixed,actuated,delay-based,max-pressure,smart,sotl,lookahead",
         seeds: Annotated[int, typer.Option("--seeds", help="Evaluation seeds 0 .. K-1.")] = 10,
         tune_seeds: Annotated[
             int,
             typer.Option(
                 "--tune-seeds",
-                help="Tuning seeds 1000 .. 1000+M-1 for best-fixed, actuated, delay-based and "
-                "max-pressure (each searches a 24-setting grid); 0: no tuning.",
+                help=f"Tuning seeds 1000 .. 1000+M-1 for {', '.join(TUNED)} (each searches a "
+                "24-setting grid); 0: no tuning.",
             ),
         ] = 2,
         sensor: Annotated[

@@ -116,10 +116,10 @@ class ScenarioSpec:
             return RingScenario(g.left, g.right, label=g.group)
         if self.left is not None and self.right is not None:
             return RingScenario(self.left, self.right, label=self.name)
-        if self.builtin == "four-arm":
+        if self.builtin is not None:
             from signalsight.sim.fourarm import build_four_arm
 
-            built = build_four_arm(workdir, end_s=FOUR_ARM_END_S)
+            built = build_four_arm(workdir, end_s=FOUR_ARM_END_S, **FOUR_ARMS[self.builtin])
             return replace(
                 load_sumocfg(built.sumocfg, warmup_s=FOUR_ARM_WARMUP_S), name=self.name
             ).check()
@@ -164,9 +164,26 @@ def paper_specs() -> list[ScenarioSpec]:
     return [ScenarioSpec(name=g.group, group=g.group) for g in paper_groups()]
 
 
-def four_arm_spec() -> ScenarioSpec:
-    """The four-arm test junction, 1800 s with a 300 s warm-up."""
-    return ScenarioSpec(name="four-arm", builtin="four-arm")
+def _four_arms() -> dict[str, dict[str, Any]]:
+    from signalsight.sim.fourarm import BALANCED_DEMAND_VEH_H, PEAK_PROFILE
+
+    return {
+        "four-arm": {},
+        "four-arm-balanced": {"demand_veh_h": BALANCED_DEMAND_VEH_H},
+        "four-arm-peak": {"profile": PEAK_PROFILE},
+    }
+
+
+FOUR_ARMS = _four_arms()  # built-in junctions: the test junction and two it was not tuned on
+
+
+def four_arm_spec(name: str = "four-arm") -> ScenarioSpec:
+    """A built-in four-arm junction (:data:`FOUR_ARMS`), 1800 s with a 300 s warm-up."""
+    if name not in FOUR_ARMS:
+        raise ValueError(
+            f"unknown built-in junction {name!r}: expected one of {', '.join(FOUR_ARMS)}"
+        )
+    return ScenarioSpec(name=name, builtin=name)
 
 
 def _from_table(item: dict[str, Any], base: Path, source: Path) -> ScenarioSpec:
@@ -220,16 +237,17 @@ def parse_scenarios(text: str) -> list[ScenarioSpec]:
             continue
         if part == "paper":
             specs.extend(paper_specs())
-        elif part == "four-arm":
-            specs.append(four_arm_spec())
+        elif part in FOUR_ARMS:
+            specs.append(four_arm_spec(part))
         elif part.endswith(".toml"):
             specs.extend(_load_toml(Path(part)))
         else:
             try:
                 g = find_group(part)
             except ValueError:
+                known = ", ".join(map(repr, FOUR_ARMS))
                 raise ValueError(
-                    f"unknown scenario {part!r}: expected 'paper', 'four-arm', a paper group or a "
+                    f"unknown scenario {part!r}: expected 'paper', {known}, a paper group or a "
                     "FILE.toml"
                 ) from None
             specs.append(ScenarioSpec(name=g.group, group=g.group))

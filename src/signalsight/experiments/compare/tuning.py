@@ -12,6 +12,9 @@ The grids (:func:`candidates`), 24 settings each (``best-fixed`` 25):
 * ``delay-based`` — detector range 50, 100, 200 m × minTimeLoss 0.5, 2 s × min green 5, 8 s ×
   max green 30, 60 s.
 * ``max-pressure`` — hold 3, 5, 8, 12, 16, 20 s × max green 20, 30, 45, 60 s.
+* ``lookahead`` (ours) — arrivals predicted beyond the view 0, 20, 40 s × stop cost 0, 4 s ×
+  min green 5, 8 s × max green 30, 60 s.
+* ``sotl`` (ours) — theta 10, 20, 40, 80 vehicle-seconds × mu 1, 3, 5 × r 15, 30 m.
 
 A setting's score is the mean of the headline metric over the tuning seeds (``--tune-seeds M``:
 seeds 1000 … 1000 + M − 1, never evaluation seeds); the lowest wins. ``fixed``, ``webster-fixed``
@@ -30,7 +33,7 @@ from signalsight.experiments.compare.tasks import BEST_FIXED
 __all__ = ["TUNED", "TUNE_SEED_BASE", "Candidate", "JunctionFacts", "candidates"]
 
 TUNE_SEED_BASE = 1000
-TUNED = (BEST_FIXED, "actuated", "delay-based", "max-pressure")
+TUNED = (BEST_FIXED, "actuated", "delay-based", "max-pressure", "lookahead", "sotl")
 CYCLES_S = (40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 120.0)
 
 
@@ -129,6 +132,10 @@ def candidates(controller: str, facts: JunctionFacts | None = None) -> list[Cand
             "hold_s": (3.0, 5.0, 8.0, 12.0, 16.0, 20.0),
             "max_green_s": (20.0, 30.0, 45.0, 60.0),
         }
+    elif controller == "lookahead":
+        axes = {"predict_s": (0.0, 20.0, 40.0), "stop_s": (0.0, 4.0), **greens}
+    elif controller == "sotl":
+        axes = {"theta": (10.0, 20.0, 40.0, 80.0), "mu": (1, 3, 5), "r_m": (15.0, 30.0)}
     else:
         raise ValueError(
             f"controller {controller!r} is not tuned: expected one of {', '.join(TUNED)}"
