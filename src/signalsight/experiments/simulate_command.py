@@ -6,6 +6,7 @@ junction) under one controller; the work is
 
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -157,6 +158,19 @@ def register(*, app: typer.Typer) -> None:
         backend: BackendOpt = "bundled",
         detector_option: DetectorOptionOpt = None,
         condition: ConditionOpt = "day",
+        miss_rate: Annotated[
+            float,
+            typer.Option(
+                "--miss-rate",
+                help="Vision: lose each detection with this probability (seeded; ablations).",
+            ),
+        ] = 0.0,
+        latency: Annotated[
+            float,
+            typer.Option(
+                "--latency", help="Vision: extra seconds between a frame and its processing."
+            ),
+        ] = 0.0,
         video: VideoOpt = None,
         as_json: JsonOpt = False,
     ) -> None:
@@ -203,7 +217,11 @@ def register(*, app: typer.Typer) -> None:
             formula=formula,
             event_log=None if event_log is None else str(event_log),
             sensor=sensor,
-            vision=_vision_config(backend, detector_option, condition),
+            vision=replace(
+                _vision_config(backend, detector_option, condition),
+                miss_rate=miss_rate,
+                latency_s=latency,
+            ),
             video_dir=None if video is None else str(video),
             drivers=drivers,
             controller_options=_parse_pairs(controller_option, "--controller-option"),

@@ -63,8 +63,11 @@ def _cycles(transitions: list[tuple[float, int, str]], end_s: float) -> list[dic
     return cycles
 
 
-def _vision_summary(vision: VisionLoop, true: dict[str, int], wall_s: float) -> dict[str, Any]:
-    """Counts, counting accuracy (against the truth the controller did not use) and timings."""
+def _vision_summary(
+    vision: VisionLoop, true: dict[str, int], wall_s: float, approach: dict[str, Any] | None
+) -> dict[str, Any]:
+    """Counts, counting accuracy (against the truth the controller did not use), the errors of
+    the approach view (where a controller read it) and timings."""
     from signalsight.sim.vision_loop import counting_accuracy
 
     counted = vision.sensor.totals
@@ -78,6 +81,7 @@ def _vision_summary(vision: VisionLoop, true: dict[str, int], wall_s: float) -> 
         "true": dict(true),
         "counting_accuracy": overall,
         "counting_accuracy_per_lane": per_lane,
+        "approach_errors": approach,
         "timings_s": timings,
     }
 
@@ -224,7 +228,14 @@ def simulate(
         transitions=transitions,
         wall_s=wall,
         guard_violations=guard.violations,
-        vision=None if vision is None else _vision_summary(vision, totals, wall),
+        vision=None
+        if vision is None
+        else _vision_summary(
+            vision,
+            totals,
+            wall,
+            None if w.approach_errors is None else w.approach_errors.summary(),
+        ),
         guard_refusals=[r.to_dict() for r in guard.refusals + guard.faults],
         left=None if ring is None else ring.left,
         right=None if ring is None else ring.right,

@@ -17,12 +17,14 @@ from typing import Any
 
 from signalsight.sim.camera_feed import SumoCameraFeed
 from signalsight.sim.cameras import CameraRig, build_camera_rig
+from signalsight.vision.approach import lane_ruler
 from signalsight.vision.camera import CameraIntrinsics, LaneGeometry
 from signalsight.vision.count import create_counter, lane_strip_px, sectors_for_lane
 from signalsight.vision.detect.base import create_detector
 from signalsight.vision.pipeline import CameraPipeline, FrameResult, JunctionPipeline
 from signalsight.vision.sensor import (
     CameraFrames,
+    MissingDetector,
     TimedDetector,
     ViewZone,
     VisionConfig,
@@ -140,6 +142,8 @@ def build_vision(
         inner = create_detector(config.backend, **dict(config.backend_options))
     except TypeError as exc:  # an option the backend's config does not have
         raise ValueError(f"detector backend {config.backend!r}: {exc}") from None
+    if config.miss_rate > 0:
+        inner = MissingDetector(inner, config.miss_rate, seed=seed)
     detector = TimedDetector(inner)
     cameras = {}
     counter_lanes: dict[str, str] = {}
@@ -157,7 +161,8 @@ def build_vision(
                 poly = lane_strip_px(
                     camera, lane, -far, 0.0, n=9, half_width_m=lane.width_m / 2 + margin
                 )
-                zones.append(ViewZone(camera.name, lane.lane_id, tuple(poly), "queue"))
+                ruler = lane_ruler(camera, lane, far)
+                zones.append(ViewZone(camera.name, lane.lane_id, tuple(poly), "queue", ruler))
         tracker = create_tracker(config.tracker, fps=config.fps)
         cameras[camera.name] = CameraPipeline(detector, tracker, counters, name=camera.name)
     for lane_id, shape in (exit_m or {}).items():
@@ -168,7 +173,9 @@ def build_vision(
     videos = None
     if video_dir is not None:
         videos = AnnotatedVideos(pipeline, Path(video_dir), config.fps, prefix=video_prefix)
-    sensor = VisionSensor(pipeline, counter_lanes, zones=zones, on_frame=videos)
+    sensor = VisionSensor(
+        pipeline, counter_lanes, zones=zones, on_frame=videos, latency_s=config.latency_s
+    )
     feed = SumoCameraFeed(
         rig,
         sensor.push,

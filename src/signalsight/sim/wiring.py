@@ -21,6 +21,7 @@ from signalsight.control.guard import GuardConfig
 from signalsight.control.health import HealthConfig, HealthMonitor
 from signalsight.control.signal import Interval, SignalSequencer
 from signalsight.control.watchdog import WatchedController
+from signalsight.sim.approach_eval import ApproachErrors
 from signalsight.sim.controllers import ControllerContext, get_controller
 from signalsight.sim.junction import SumoSignalHead
 from signalsight.sim.metrics import MetricsCollector
@@ -158,6 +159,11 @@ class Wiring:
             MetricsCollector(sumo, config.step_s) if prepared.kind == "ring" else None
         )
         self.vision = vision
+        # evaluation only: what the cameras saw of each approach against SUMO, once a second
+        self.approach_errors = (
+            ApproachErrors() if vision is not None and spec.needs_queues else None
+        )
+        self._eval_every = max(round(1.0 / config.step_s), 1)
         self.loops: dict[str, str] = {}
         self.shown: list[tuple[float, str]] = []
         self.watched: WatchedController | None = None
@@ -179,6 +185,8 @@ class Wiring:
             if self.watched is not None:
                 seq = self.sequencer
                 seq.step(t, self.watched.decide(t, measured, seq.state))
+            if self.approach_errors is not None and k % self._eval_every == 0:
+                self.approach_errors.add(measured.approach, self.truth.approach(t))
             for loop_id, lane in self.loops.items():
                 gap = measured.gap_s.get(lane, math.inf)
                 self.sumo.inductionloop.overrideTimeSinceDetection(

@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from signalsight.traffic.measurements import Measurements, PendingCounts
+from signalsight.vision.approach import ApproachEstimator, LaneRuler
 
 if TYPE_CHECKING:  # keep this module light: run configs import VisionConfig from it
     import supervision as sv
@@ -31,6 +33,7 @@ if TYPE_CHECKING:  # keep this module light: run configs import VisionConfig fro
 
 __all__ = [
     "CameraFrames",
+    "MissingDetector",
     "TimedDetector",
     "ViewZone",
     "VisionConfig",
@@ -81,6 +84,10 @@ class VisionConfig:
         height_px: rendered frame height.
         jitter_seed: ``None`` for a steady frame rate, else a seeded irregular one (3-10
             frames/s with bursts; see :class:`~signalsight.sim.camera_feed.SumoCameraFeed`).
+        miss_rate: drop each detection with this probability (seeded; a degraded detector,
+            for ablations).
+        latency_s: extra delay between a frame and its processing (the sensor works on frames
+            this old; for ablations).
     """
 
     backend: str = "bundled"
@@ -92,8 +99,14 @@ class VisionConfig:
     width_px: int = 640
     height_px: int = 360
     jitter_seed: int | None = None
+    miss_rate: float = 0.0
+    latency_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.miss_rate < 1.0:
+            raise ValueError(f"miss_rate must be in [0, 1), got {self.miss_rate!r}")
+        if not (math.isfinite(self.latency_s) and self.latency_s >= 0):
+            raise ValueError(f"latency_s must be >= 0 s, got {self.latency_s!r}")
         if not (math.isfinite(self.fps) and self.fps > 0):
             raise ValueError(f"camera fps must be > 0 frames/s, got {self.fps}")
         for name in ("width_px", "height_px"):
@@ -113,12 +126,15 @@ class ViewZone:
         kind: ``"queue"`` — count the vehicles in it (``Measurements.queue_veh``); ``"loop"`` —
             a virtual induction loop: the time since a vehicle was last in it
             (``Measurements.gap_s``).
+        ruler: on a queue zone of an approach lane, the lane's distance calibration: then
+            ``read`` also reports what is seen of the approach (``Measurements.approach``).
     """
 
     camera: str
     lane_id: str
     polygon_px: tuple[tuple[float, float], ...]
     kind: str = "queue"
+    ruler: LaneRuler | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in ("queue", "loop"):
@@ -171,6 +187,40 @@ class TimedDetector:
         self.inner.reset()
 
 
+class MissingDetector:
+    """A detector that loses each of the inner detector's boxes with probability ``rate``
+    (seeded): missed detections injected through the sensor, for ablations."""
+
+    def __init__(self, inner: Any, rate: float, seed: int = 0) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.rate = rate
+        self._seed = seed
+        self.reset()
+
+    @property
+    def config(self) -> object:
+        return self.inner.config
+
+    def _drop(self, d: sv.Detections) -> sv.Detections:
+        if self.rate <= 0 or len(d) == 0:
+            return d
+        kept = self._rng.random(len(d)) >= self.rate
+        return cast("sv.Detections", d[kept])
+
+    def detect(self, frame: np.ndarray) -> sv.Detections:
+        return self._drop(self.inner.detect(frame))
+
+    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
+        return [self._drop(d) for d in self.inner.detect_batch(frames)]
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self._seed)
+        reset = getattr(self.inner, "reset", None)
+        if reset is not None:
+            reset()
+
+
 class VisionSensor:
     """Counts per approach lane from camera frames.
 
@@ -182,6 +232,8 @@ class VisionSensor:
             also reports.
         on_frame: optional observer called with each frame and the pipeline's per-camera results
             (the annotated-video writer); it cannot change the counts.
+        latency_s: process each frame only once a frame this much later has arrived (what a
+            slow link or a busy processor does; ablations).
     """
 
     name = "vision"
@@ -193,14 +245,17 @@ class VisionSensor:
         *,
         zones: Sequence[ViewZone] = (),
         on_frame: FrameObserver | None = None,
+        latency_s: float = 0.0,
     ) -> None:
         if not lanes:
             raise ValueError("expected at least one counter -> lane mapping, got none")
         self.pipeline = pipeline
         self.counter_lanes = dict(lanes)
         self.on_frame = on_frame
+        self.latency_s = latency_s
         self.timings = VisionTimings()
         self._zones: list[tuple[ViewZone, Any]] = []
+        self._approach: dict[str, ApproachEstimator] = {}
         self.add_zones(zones)
         self.reset()
 
@@ -217,6 +272,8 @@ class VisionSensor:
             if cameras is not None and z.camera not in cameras:
                 raise ValueError(f"zone of lane {z.lane_id!r} names unknown camera {z.camera!r}")
             self._zones.append((z, PolygonPath(np.asarray(z.polygon_px, dtype=float))))
+            if z.ruler is not None and z.kind == "queue":
+                self._approach[z.lane_id] = ApproachEstimator(z.ruler)
 
     @property
     def totals(self) -> dict[str, int]:
@@ -228,8 +285,11 @@ class VisionSensor:
             reset()
         self._pending = PendingCounts(self.lanes)
         self._last_frame_s: float | None = None
+        self._delayed: deque[CameraFrames] = deque()
         self._queue: dict[str, int] = {}
         self._last_on_loop: dict[str, float] = {}
+        for estimator in getattr(self, "_approach", {}).values():
+            estimator.reset()
 
     def push(self, frames: CameraFrames) -> None:
         """Run one instant's frames through the pipeline and add the crossings they show."""
@@ -245,6 +305,14 @@ class VisionSensor:
                 f"{self._last_frame_s} s"
             )
         self._last_frame_s = frames.t_s
+        if self.latency_s > 0:
+            self._delayed.append(frames)
+            while self._delayed and self._delayed[0].t_s <= frames.t_s - self.latency_s + 1e-9:
+                self._process(self._delayed.popleft())
+            return
+        self._process(frames)
+
+    def _process(self, frames: CameraFrames) -> None:
         started = time.perf_counter()
         detect_before = self._detect_s()
         results = self.pipeline.process(
@@ -260,6 +328,8 @@ class VisionSensor:
                 if lane is None:
                     raise ValueError(f"camera {name!r}: counter {counter!r} has no lane")
                 self._pending.add(lane, n)
+                if n and lane in self._approach:
+                    self._approach[lane].crossed(frames.t_s)
         if self._zones:
             self._watch_zones(frames, results)
         if self.on_frame is not None:
@@ -278,6 +348,12 @@ class VisionSensor:
             inside = int(path.contains_points(pts).sum()) if pts is not None and len(pts) else 0
             if zone.kind == "queue":
                 queue[zone.lane_id] = queue.get(zone.lane_id, 0) + inside
+                estimator = self._approach.get(zone.lane_id) if zone.ruler is not None else None
+                if estimator is not None and pts is not None:
+                    mask = path.contains_points(pts) if len(pts) else np.zeros(0, dtype=bool)
+                    ids = results[zone.camera].detections.tracker_id
+                    ids = np.full(len(pts), -1) if ids is None else np.asarray(ids)
+                    estimator.update(frames.t_s, pts[mask], ids[mask])
             elif inside:
                 self._last_on_loop[zone.lane_id] = frames.t_s
         self._queue = queue
@@ -292,4 +368,5 @@ class VisionSensor:
             for z, _ in self._zones
             if z.kind == "loop"
         }
-        return self._pending.take(t_s, queue_veh=dict(self._queue), gap_s=gap)
+        approach = {lane: e.read(t_s) for lane, e in self._approach.items()}
+        return self._pending.take(t_s, queue_veh=dict(self._queue), gap_s=gap, approach=approach)

@@ -78,6 +78,14 @@ def register(*, app: typer.Typer) -> None:
                 "rerun with the same --out skips stored runs).",
             ),
         ] = None,
+        vision_option: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--vision-option",
+                help="KEY=VALUE of the cameras under --sensor vision, e.g. miss_rate=0.1, "
+                "latency_s=0.5, condition=night. Repeatable.",
+            ),
+        ] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print JSON only.")] = False,
     ) -> None:
         """Every controller on every scenario over many seeds: tuned baselines, bootstrap CIs,
@@ -85,15 +93,27 @@ def register(*, app: typer.Typer) -> None:
 
         Example: signalsight compare --scenarios paper,four-arm --seeds 10 --out cmp/
         """
+        from dataclasses import fields, replace
+
         from rich.console import Console
 
-        from signalsight.cli import _progress, err
+        from signalsight.cli import _parse_pairs, _progress, err
         from signalsight.experiments.compare.core import check_request, compare
         from signalsight.experiments.compare.report import rich_table, write_outputs
         from signalsight.experiments.compare.scenarios import parse_scenarios
         from signalsight.experiments.compare.tasks import Store
+        from signalsight.vision.sensor import VisionConfig
 
         names_list = [c.strip() for c in controllers.split(",") if c.strip()]
+        vision = _parse_pairs(vision_option, "--vision-option")
+        known = {f.name for f in fields(VisionConfig)}
+        for key, _ in vision:
+            if key not in known:
+                raise ValueError(
+                    f"--vision-option {key!r} is not a camera setting: expected one of "
+                    f"{', '.join(sorted(known))}"
+                )
+        replace(VisionConfig(), **dict(vision))  # a bad value fails here, in one line
         check_request(  # before anything is written to --out
             names_list,
             reference,
@@ -130,6 +150,7 @@ def register(*, app: typer.Typer) -> None:
                 address=address,
                 store=store,
                 progress=progress,
+                vision=vision,
             )
         for f in result.failures:
             err.print(

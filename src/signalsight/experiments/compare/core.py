@@ -164,8 +164,13 @@ def compare(
     address: str | None = None,
     store: Store | None = None,
     progress: Progress | None = None,
+    vision: tuple[tuple[str, Any], ...] = (),
 ) -> Comparison:
-    """Tune, evaluate and summarise (see the package docstring)."""
+    """Tune, evaluate and summarise (see the package docstring). Controllers that read no
+    camera (fixed plans) are evaluated with the truth sensor under ``sensor="vision"`` too:
+    their runs are the same, without the rendering."""
+    from signalsight.sim.controllers import get_controller
+
     check_request(
         controllers, reference, seeds=seeds, tune_seeds=tune_seeds, sensor=sensor, workers=workers
     )
@@ -187,8 +192,20 @@ def compare(
             cand = best.get((spec.name, name), (Candidate(), {}))[0]
             if name == BEST_FIXED and cand.greens_s is None:
                 raise ValueError("best-fixed needs --tune-seeds >= 1 to find its plan")
+            blind = get_controller("fixed" if name == BEST_FIXED else name).camera_input
+            run_sensor = "truth" if blind == "nothing" else sensor
             tasks[(spec.name, name)] = [
-                Task(spec, name, s, sensor, cand.options, cand.greens_s, duration_s, "eval")
+                Task(
+                    spec,
+                    name,
+                    s,
+                    run_sensor,
+                    cand.options,
+                    cand.greens_s,
+                    duration_s,
+                    "eval",
+                    vision if run_sensor == "vision" else (),
+                )
                 for s in eval_seeds
             ]
     rows, _ = run([t for ts in tasks.values() for t in ts], "evaluating")

@@ -38,6 +38,8 @@ class Task:
         greens_s: the fixed plan (``best-fixed`` and tuning candidates).
         duration_s: the rings' simulated time.
         phase: ``tune`` or ``eval`` (for reports only; not part of the key).
+        vision: :class:`~signalsight.vision.sensor.VisionConfig` fields as pairs (condition,
+            miss_rate, latency_s, ...), for vision runs.
     """
 
     spec: ScenarioSpec
@@ -48,6 +50,7 @@ class Task:
     greens_s: tuple[float, ...] | None = None
     duration_s: float = 900.0
     phase: str = "eval"
+    vision: tuple[tuple[str, Any], ...] = ()
 
     def key(self) -> str:
         body = {
@@ -60,6 +63,8 @@ class Task:
             "duration_s": self.duration_s if self.spec.is_ring else None,
             "version": __version__,
         }
+        if self.vision and self.sensor == "vision":
+            body["vision"] = [list(p) for p in self.vision]
         text = json.dumps(body, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
@@ -86,6 +91,9 @@ def _summary(row: dict[str, Any], kind: str) -> dict[str, Any]:
     """The fields a comparison keeps of a run row (the per-frame vision details are dropped)."""
     keep = {k: v for k, v in row.items() if k not in ("vision", "junction", "config")}
     keep["kind"] = kind
+    vision = row.get("vision")
+    if isinstance(vision, dict) and vision.get("approach_errors"):
+        keep["approach_errors"] = vision["approach_errors"]
     if kind == "ring":
         keep["mean_stops"] = row["stops_per_pass"]
         keep["mean_waiting_time_s"] = row["waiting_time_per_pass_s"]
@@ -133,7 +141,7 @@ def _run(task: Task) -> dict[str, Any]:
             qmax_veh_h=1679.0 if task.spec.is_ring else DEFAULT_NET_QMAX_VEH_H,
             qmax_source="paper" if task.spec.is_ring else "default",
             sensor=task.sensor,
-            vision=VisionConfig(),
+            vision=VisionConfig(**dict(task.vision)),
             drivers=task.spec.drivers,
             controller_options=task.options,
         )
