@@ -47,9 +47,7 @@ def test_lane_delay_hand_worked(arrivals, windows, expected):
 
 
 def test_unserved_jobs_pay_the_penalty_and_moving_ones_the_stop():
-    delay, served = lane_delay(
-        [5.0], [], headway_s=2.0, start_lost_s=2.0, end_s=20.0, stop_s=4.0
-    )
+    delay, served = lane_delay([5.0], [], headway_s=2.0, start_lost_s=2.0, end_s=20.0, stop_s=4.0)
     assert served == 0
     assert delay == pytest.approx(15.0 + UNSERVED_PENALTY_S + 4.0)
 

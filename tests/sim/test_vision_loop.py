@@ -87,3 +87,49 @@ def test_vision_greens_track_the_truth_sensor_run(network):
         mean_t = sum(a["greens_s"][road] for a, _ in pairs) / n
         mean_v = sum(b["greens_s"][road] for _, b in pairs) / n
         assert abs(mean_v - mean_t) <= 0.10 * mean_t, (road, mean_t, mean_v)
+
+
+@pytest.mark.sumo
+@pytest.mark.slow
+def test_lookahead_on_cameras_never_reads_the_truth_approach(network, monkeypatch):
+    """The look-ahead controller reads queues and arrivals from the cameras: withholding the
+    truth sensor's approach view (used only to score the cameras) changes no decision, and the
+    cameras' queue errors are reported against it."""
+    config = RunConfig(controller="lookahead", sensor="vision", duration_s=60.0, vision=SMALL)
+    scenario = RingScenario(35, 37)
+    before = run_ring(scenario, network, config)
+    errors = before.vision["approach_errors"]
+    assert errors["samples"] >= 50 and errors["queue_veh_mae"] is not None
+    assert errors["arrivals_matched"] > 0
+
+    def withheld(self, t_s):
+        return {}
+
+    monkeypatch.setattr(GroundTruthSensor, "approach", withheld)
+    monkeypatch.setattr(GroundTruthSensor, "read", lambda self, t: pytest.fail("truth read"))
+    after = run_ring(scenario, network, config)
+    assert after.transitions == before.transitions
+    assert len(before.transitions) > 4
+
+
+@pytest.mark.sumo
+def test_truth_sensor_sees_queues_form_on_red_and_vehicles_arrive(network, monkeypatch):
+    """A queue-reading controller's truth sensor reports each approach: queues that form on
+    red, moving vehicles in view (<= 80 m, >= 1 m/s) and the stop zone occupied at times."""
+    seen: list[dict] = []
+    original = GroundTruthSensor.read
+
+    def keep(self, t_s):
+        m = original(self, t_s)
+        seen.append(dict(m.approach))
+        return m
+
+    monkeypatch.setattr(GroundTruthSensor, "read", keep)
+    config = RunConfig(controller="sotl", sensor="truth", duration_s=60.0)
+    result = run_ring(RingScenario(63, 14), network, config)
+    assert result.guard_violations == 0
+    assert seen and all(len(a) == 4 for a in seen[1:])
+    assert max(sum(x.halted_veh for x in a.values()) for a in seen) >= 3
+    moving = [v for a in seen for x in a.values() for v in x.approaching]
+    assert moving and all(0 <= v.distance_m <= 80.0 + 1e-6 and v.speed_m_s >= 1.0 for v in moving)
+    assert any(x.occupancy > 0 for a in seen for x in a.values())
