@@ -163,3 +163,58 @@ def test_sequencer_serves_the_stage_a_controller_names():
     order = [tr.state.stage for tr in seq.transitions if tr.state.interval is Interval.GREEN]
     assert order[:5] == [0, 2, 0, 2, 0]
     assert seq.guard.violations == 0
+
+
+def _drive_measured(controller, measure, duration_s, dt=1.0):
+    """Like ``drive``, with ``measure(t, state)`` giving the whole Measurements."""
+    seq = SignalSequencer(NullHead(), TimingRules())
+    state = seq.start(0.0)
+    for k in range(1, int(duration_s / dt) + 1):
+        t = k * dt
+        state = seq.step(t, controller.decide(t, measure(t, state), state))
+    return seq
+
+
+def test_smart_demand_sees_the_queue_that_the_served_flow_hides():
+    """Lane n: one arrival every 2 s (1800 veh/h) but the stop line lets through one every 4 s;
+    the queue grows. The paper's controller sees 900 veh/h (what was served); with ``demand``
+    the growth of the vehicles in view is added back: about 1800 veh/h."""
+    served, in_view = {"n": 0}, {"n": 0}
+
+    def measure(t, state):
+        in_view["n"] += 1 if t % 2 == 0 else 0
+        counts = {}
+        if t % 4 == 0 and in_view["n"] > 0:
+            counts["n"] = 1
+            in_view["n"] -= 1
+            served["n"] += 1
+        return Measurements(t, t - 1.0, counts=counts, queue_veh=dict(in_view))
+
+    flows = {}
+    for demand in (False, True):
+        served["n"], in_view["n"] = 0, 0
+        cfg = WebsterConfig(ROADS, (30.0, 30.0), qmax_veh_h=2400.0, demand=demand)
+        ctl = WebsterController(cfg, tick_s=1.0)
+        _drive_measured(ctl, measure, 400)
+        flows[demand] = next(h for h in ctl.history if h.plan is not None).flows_veh_h[0]
+    assert_allclose(flows[False], 900.0, rtol=0.1)
+    assert_allclose(flows[True], 1800.0, rtol=0.1)
+
+
+def test_smart_demand_measures_saturation_flow_from_queued_discharge_headways():
+    from signalsight.traffic.measurements import LaneApproach
+
+    cfg = WebsterConfig(ROADS, (30.0, 30.0), qmax_veh_h=1679.0, measure_qmax=True)
+    ctl = WebsterController(cfg, tick_s=0.5)
+    queue = {"n": LaneApproach(halted_veh=5)}
+
+    def measure(t, state):
+        # while road A is green, one queued vehicle crosses lane n every 2.5 s (1440 veh/h)
+        green_a = state.interval is Interval.GREEN and state.stage == 0
+        counts = {"n": 1} if green_a and (t * 2) % 5 == 0 else {}
+        return Measurements(t, t - 0.5, counts=counts, approach=queue)
+
+    _drive_measured(ctl, measure, 900, dt=0.5)
+    assert len(ctl.headways_s) >= 30
+    assert_allclose(ctl.qmax_veh_h, 1440.0, rtol=0.02)
+    assert WebsterController(WebsterConfig(ROADS, (30.0, 30.0))).qmax_veh_h == 1679.0

@@ -10,6 +10,8 @@ stages.
 from __future__ import annotations
 
 import logging
+import math
+import statistics
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -34,6 +36,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+QMAX_MIN_SAMPLES = 30
+QMAX_RANGE_VEH_H = (1200.0, 2400.0)
 ADAPTIVE = "adaptive"
 FIXED_PLAN = "fixed_plan"
 
@@ -101,7 +105,16 @@ class WebsterConfig:
         fallback_greens_s: the fixed plan used while a road has no healthy lane (default: the
             initial greens).
         resume_after_windows: healthy flow windows in a row (and a fresh one of every road)
-            before adaptive control resumes after a sensor fault — the K of issue 8.
+            before adaptive control resumes after a sensor fault.
+        demand: measure each window's demand instead of the flow served: the vehicles counted
+            across the stop line plus the change of the vehicles in view
+            (``Measurements.queue_veh``) over the window — what arrived, not what the green let
+            through (``smart-demand``; the paper's ``smart`` has it off).
+        smoothing: weight of a new window's flow against the road's previous one (1: none, the
+            paper).
+        measure_qmax: take the saturation flow from the discharge headways the cameras see (two
+            crossings of a lane in one green, each with a queue still behind it) once
+            ``QMAX_MIN_SAMPLES`` are in, clipped to 1200-2400 veh/h; until then ``qmax_veh_h``.
     """
 
     roads: tuple[tuple[str, ...], ...]
@@ -113,8 +126,13 @@ class WebsterConfig:
     resume_after_windows: int = 4
     lost_time_s: float | None = None
     lane_shares: Mapping[str, float] = field(default_factory=dict)
+    demand: bool = False
+    smoothing: float = 1.0
+    measure_qmax: bool = False
 
     def __post_init__(self) -> None:
+        if not 0.0 < self.smoothing <= 1.0:
+            raise ValueError(f"smoothing must be in (0, 1], got {self.smoothing!r}")
         if len(self.roads) < 2 or any(not lanes for lanes in self.roads):
             raise ValueError(
                 f"expected a non-empty lane group for each of >= 2 stages, got {self.roads}"
@@ -216,6 +234,41 @@ class WebsterController:
         self._good_windows = 0
         self.history: list[PlanRecord] = []
         self.mode_changes: list[tuple[float, str, str]] = []
+        self._in_view: dict[str, int] = {}
+        self._last_crossing: dict[str, float] = {}
+        self.headways_s: list[float] = []
+
+    @property
+    def qmax_veh_h(self) -> float:
+        """The saturation flow of the flow ratios: measured (``measure_qmax``) or configured."""
+        h = self.headways_s
+        if not self.config.measure_qmax or len(h) < QMAX_MIN_SAMPLES:
+            return self.config.qmax_veh_h
+        lo, hi = QMAX_RANGE_VEH_H
+        return min(max(3600.0 / float(statistics.median(h[-200:])), lo), hi)
+
+    def _demand_counts(self, m: Measurements) -> Mapping[str, int]:
+        """Counts plus the change of the vehicles in view: the arrivals into the view."""
+        out = dict(m.counts)
+        for lane, n in m.queue_veh.items():
+            before = self._in_view.get(lane)
+            if before is not None:
+                out[lane] = out.get(lane, 0) + n - before
+            self._in_view[lane] = n
+        return out
+
+    def _measure_headways(self, t_s: float, m: Measurements, state: SignalState) -> None:
+        if state.interval is not Interval.GREEN:
+            return
+        for lane in self.config.roads[state.stage]:
+            if m.counts.get(lane, 0) != 1:
+                continue
+            a = m.approach.get(lane)
+            queued = a is not None and a.halted_veh > 0
+            last = self._last_crossing.get(lane)
+            if queued and last is not None and last >= state.since_s:
+                self.headways_s.append(t_s - last)
+            self._last_crossing[lane] = t_s if queued else -math.inf
 
     @property
     def next_greens_s(self) -> tuple[float, ...]:
@@ -226,8 +279,11 @@ class WebsterController:
             self._excluded = measurements.excluded
         if state.interval is Interval.AMBER and self._closed_at[state.stage] != state.since_s:
             self._close_window(state.stage, state.since_s)
+        counts = self._demand_counts(measurements) if self.config.demand else measurements.counts
+        if self.config.measure_qmax:
+            self._measure_headways(t_s, measurements, state)
         for w, tainted, lanes in zip(self._windows, self._tainted, self.config.roads, strict=True):
-            w.add(measurements.counts)
+            w.add(counts)
             tainted.update(self._excluded.intersection(lanes))
         blind = [r for r, lanes in enumerate(self.config.roads) if self._excluded >= set(lanes)]
         if blind:
@@ -265,9 +321,10 @@ class WebsterController:
         if healthy:
             flows = window.flows_veh_s()
             shares = self.config.lane_shares
-            self._flows_veh_h[road] = (
-                max(flows[lane] * shares.get(lane, 1.0) for lane in healthy) * 3600.0
-            )
+            flow = max(max(flows[lane], 0.0) * shares.get(lane, 1.0) for lane in healthy) * 3600.0
+            before = self._flows_veh_h[road]
+            a = self.config.smoothing
+            self._flows_veh_h[road] = flow if before is None else a * flow + (1 - a) * before
             self._good_windows += 1
         else:
             note = "no lane healthy through the window: its flow is unknown"
@@ -282,9 +339,7 @@ class WebsterController:
         if healthy and all(f is not None for f in self._flows_veh_h):
             try:
                 ratios = [
-                    flow_ratio(f, self.config.qmax_veh_h)
-                    for f in self._flows_veh_h
-                    if f is not None
+                    flow_ratio(f, self.qmax_veh_h) for f in self._flows_veh_h if f is not None
                 ]
                 plan = plan_greens(
                     ratios,

@@ -118,7 +118,7 @@ def _webster_fixed(ctx: ControllerContext) -> Controller:
     return FixedTimeController(ctx.demand_greens_s, tick_s=ctx.tick_s)
 
 
-def _smart(ctx: ControllerContext) -> Controller:
+def _smart(ctx: ControllerContext, **repairs: Any) -> Controller:
     j = ctx.junction
     roads = tuple(j.critical_lanes(k) for k in range(j.n_stages))
     return WebsterController(
@@ -130,9 +130,19 @@ def _smart(ctx: ControllerContext) -> Controller:
             rules=ctx.rules,
             lost_time_s=j.lost_time_s,
             lane_shares=j.stage_shares(),
+            **repairs,
         ),
         tick_s=ctx.tick_s,
         log=ctx.log,
+    )
+
+
+def _smart_demand(ctx: ControllerContext) -> Controller:
+    return _smart(
+        ctx,
+        demand=True,
+        smoothing=float(_option(ctx, "smoothing", 0.5)),
+        measure_qmax=bool(_option(ctx, "measure_qmax", True)),
     )
 
 
@@ -230,6 +240,16 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             "paper",
             "the paper's adaptive Webster: flows over each stage's amber-to-green window",
             make=_smart,
+        ),
+        ControllerSpec(
+            "smart-demand",
+            "ours",
+            "the paper's Webster repaired: demand (crossings + change of the vehicles in view), "
+            "a smoothed flow ratio, the saturation flow from the discharge headways seen",
+            make=_smart_demand,
+            needs_queues=True,
+            camera_input="stop-line counts, vehicles in view, queues",
+            options={"smoothing": 0.5, "measure_qmax": True},
         ),
         ControllerSpec(
             "actuated",

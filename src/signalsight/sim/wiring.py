@@ -230,11 +230,14 @@ def _params_of(controller: Controller) -> dict[str, Any]:
         return {"hold_s": controller.config.hold_s}
     if isinstance(controller, WebsterController):
         c = controller.config
-        return {
+        out: dict[str, Any] = {
             "formula": c.formula,
             "qmax_veh_h": c.qmax_veh_h,
             "initial_greens_s": list(c.initial_greens_s),
         }
+        if c.demand or c.measure_qmax or c.smoothing != 1.0:
+            out.update(demand=c.demand, smoothing=c.smoothing, measure_qmax=c.measure_qmax)
+        return out
     return {}
 
 
