@@ -109,7 +109,12 @@ def test_reproduce_json_covers_every_table_row_and_is_deterministic(capsys, tmp_
     first = json.loads(capsys.readouterr().out)
     assert {"seed", "duration_s", "qmax_veh_h", "rows"} <= set(first)
     rows = first["rows"]
-    assert len(rows) == 16  # 8 table rows x 2 controllers
+    assert len(rows) == 24  # 8 table rows x fixed, smart and ours (lookahead)
+    ours = [r for r in rows if r.get("role") == "ours"]
+    assert len(ours) == 8 and {r["controller"] for r in ours} == {"lookahead"}
+    from signalsight.experiments.report import markdown_tables
+
+    assert "ours lookahead (truth)" in markdown_tables(rows)
     assert {(r["experiment"], r["group"]) for r in rows} == {
         (1, "0.100"),
         (1, "0.125"),

@@ -178,14 +178,23 @@ def reproduce(
         str,
         typer.Option("--drivers", help="'paper' (identical drivers) or 'sumo' (random ones)."),
     ] = "paper",
+    ours: Annotated[
+        str,
+        typer.Option(
+            "--ours",
+            help="Our controller, run with the same sensor(s) as smart and shown as the tables' "
+            "'ours' column; 'none' to leave it out.",
+        ),
+    ] = "lookahead",
     as_json: JsonOpt = False,
 ) -> None:
     """Run the paper's experiments 1 and 2 (7 groups x fixed / smart) and print Tables V-VIII.
 
     By default the smart controller runs twice per group: with the SUMO truth sensor and with
     the paper's vision sensor (four rendered cameras -> detector -> tracker -> two-sector
-    counter), so the tables show paper | fixed | smart (truth) | smart (vision) and the vision
-    runs' counting accuracy. The vision runs take a few minutes; --sensor truth takes seconds.
+    counter), and so does our look-ahead controller (--ours), so the tables show paper | fixed |
+    smart | ours and the vision runs' counting accuracy. The vision runs take minutes;
+    --sensor truth takes seconds.
 
     Example: signalsight reproduce --out results/
     """
@@ -208,6 +217,7 @@ def reproduce(
     extra = tuple(c.strip() for c in controllers.split(",") if c.strip())
     for name in extra:
         get_controller(name)
+    ours_name = None if ours == "none" else get_controller(ours).name
     base = RunConfig(
         duration_s=duration,
         seed=seed,
@@ -237,6 +247,7 @@ def reproduce(
             progress=on_done,
             sensors=sensors,
             controllers=extra,
+            ours=ours_name,
         )
         progress.update(task, description="simulated")
     if out is not None:

@@ -43,14 +43,17 @@ RUN_KINDS = ("fixed", "truth", "vision")  # fixed-time; smart with the truth / v
 def _kind(row: dict[str, Any]) -> str:
     if row["controller"] == "fixed":
         return "fixed"
-    return "vision" if row.get("sensor") == "vision" else "truth"
+    sensor = "vision" if row.get("sensor") == "vision" else "truth"
+    return f"ours-{sensor}" if row.get("role") == "ours" else sensor
 
 
 def _groups(rows: Sequence[dict[str, Any]], experiment: int) -> list[dict[str, dict[str, Any]]]:
-    """Per group of ``experiment`` (paper order): its rows by run kind (fixed, truth, vision)."""
+    """Per group of ``experiment`` (paper order): its rows by run kind (fixed, truth, vision,
+    ours-truth, ours-vision)."""
     by_group: dict[str, dict[str, dict[str, Any]]] = {}
     for r in rows:
-        if r["experiment"] != experiment or r["controller"] not in ("fixed", "smart"):
+        paper_run = r["controller"] in ("fixed", "smart") or r.get("role") == "ours"
+        if r["experiment"] != experiment or not paper_run:
             continue
         by_group.setdefault(r["group"], {})[_kind(r)] = r
     return [g for g in by_group.values() if "fixed" in g and len(g) > 1]
@@ -77,6 +80,8 @@ def _table_rows(
     groups = _groups(rows, experiment)
     label = "flow (veh/s)" if experiment == 1 else "flow ratio"
     smart_kinds = [k for k in ("truth", "vision") if any(k in g for g in groups)]
+    ours_kinds = [k for k in ("ours-truth", "ours-vision") if any(k in g for g in groups)]
+    ours_name = next((g[k]["controller"] for g in groups for k in ours_kinds if k in g), "")
     if kind == "speed":
         field, paper_field = "avg_speed_kmh", "paper_avg_speed_kmh"
     elif kind == "lost":
@@ -88,6 +93,8 @@ def _table_rows(
         header += ["paper fixed", "paper smart", "paper change"]
     header += ["ours fixed"] + [f"ours {_SMART_LABEL[k]}" for k in smart_kinds]
     header += [f"change {k}" for k in smart_kinds]
+    header += [f"ours {ours_name} ({k.removeprefix('ours-')})" for k in ours_kinds]
+    header += [f"change {ours_name} ({k.removeprefix('ours-')})" for k in ours_kinds]
     if kind == "sumo" and "vision" in smart_kinds:
         header += ["counting accuracy"]
     body = []
@@ -101,6 +108,8 @@ def _table_rows(
         line.append(_fmt(f[field]))
         line += [_fmt(g[k][field]) if k in g else "—" for k in smart_kinds]
         line += [_pct(change_pct(f[field], g[k][field])) if k in g else "—" for k in smart_kinds]
+        line += [_fmt(g[k][field]) if k in g else "—" for k in ours_kinds]
+        line += [_pct(change_pct(f[field], g[k][field])) if k in g else "—" for k in ours_kinds]
         if kind == "sumo" and "vision" in smart_kinds:
             line.append(_acc(g["vision"].get("counting_accuracy")) if "vision" in g else "—")
         body.append(line)

@@ -157,11 +157,13 @@ def reproduce(
     progress: Callable[[int, int, Job], None] | None = None,
     sensors: Sequence[str] = ("truth",),
     controllers: Sequence[str] = (),
+    ours: str | None = None,
 ) -> Reproduction:
     """Run the paper's groups under fixed-time control and under smart control with each of
     ``sensors`` (``truth``, ``vision``); rows in the paper's table order (fixed, then smart by
-    sensor), then one row per group for each of ``controllers`` (other registry names) with the
-    truth sensor."""
+    sensor, then ``ours`` by sensor — our controller beside the paper's, rows marked
+    ``"role": "ours"``), then one row per group for each of ``controllers`` (other registry
+    names) with the truth sensor."""
     started = time.perf_counter()
     net = network or build_two_ring_network()
     groups = [g for g in paper_groups() if g.experiment in experiments]
@@ -173,6 +175,10 @@ def reproduce(
         for sensor in sensors:
             smart = replace(fixed, controller="smart", sensor=sensor)
             plan.append((g, Job(scenario, smart)))
+        if ours:
+            for sensor in sensors:
+                plan.append((g, Job(scenario, replace(fixed, controller=ours, sensor=sensor))))
+    n_paper = len(plan)
     for g in groups:
         scenario = RingScenario(g.left, g.right, label=g.group)
         for name in controllers:
@@ -184,6 +190,9 @@ def reproduce(
     ordered = sorted((job for _, job in plan), key=lambda j: j.config.sensor != "vision")
     results = run_jobs(ordered, net, workers=workers, progress=progress)
     rows = [row_for(g, results[job.key]) for g, job in plan]
+    for (_, job), row in zip(plan[:n_paper], rows, strict=False):
+        if ours and job.config.controller == ours:
+            row["role"] = "ours"
     return Reproduction(
         rows=rows,
         results=results,
