@@ -149,3 +149,30 @@ def test_console_script_help():
     )
     assert out.returncode == 0
     assert "reproduce" in out.stdout and "simulate" in out.stdout
+
+
+@pytest.mark.sumo
+def test_evaluate_approach_scores_the_cameras_per_condition(capsys):
+    argv = ["evaluate", "approach", "--groups", "80/20", "--conditions", "day,fog"]
+    argv += ["--seeds", "0", "--duration", "30", "--jobs", "1", "--json"]
+    assert main(argv) == 0
+    body = json.loads(capsys.readouterr().out)
+    assert [r["condition"] for r in body["rows"]] == ["day", "fog"]
+    for r in body["rows"]:
+        assert r["samples"] >= 25 and r["queue_veh_mae"] is not None
+        assert r["arrivals_matched"] > 0 and r["arrival_s_mae"] < 5.0
+    assert body["seeds"] == [0] and "command" in body["provenance"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["--conditions", "sunny"], "--conditions"),
+        (["--controller", "fixed"], "reads no approach view"),
+        (["--groups", "0.999"], "0.999"),
+    ],
+)
+def test_evaluate_approach_bad_input_is_one_line(argv, expected, capsys):
+    assert main(["evaluate", "approach", *argv]) != 0
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err

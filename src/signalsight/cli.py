@@ -334,7 +334,14 @@ app.add_typer(log_app, name="log")
 
 
 def _register_commands() -> None:
-    from signalsight.experiments import counting, detection, junctions, safety, simulate_command
+    from signalsight.experiments import (
+        approach_command,
+        counting,
+        detection,
+        junctions,
+        safety,
+        simulate_command,
+    )
     from signalsight.experiments.calibrate import calibrate_command
     from signalsight.experiments.render import render_command
 
@@ -343,6 +350,7 @@ def _register_commands() -> None:
     app.command("render")(render_command)
     detection.register(evaluate_app=evaluate_app, bench_app=bench_app)
     counting.register(app=app, evaluate_app=evaluate_app)
+    approach_command.register(evaluate_app=evaluate_app)
     safety.register(log_app=log_app)
     junctions.register(app=app)
     from signalsight.experiments.compare import command as compare_cli

@@ -39,9 +39,20 @@ class Job:
     config: RunConfig
 
     @property
-    def key(self) -> tuple[int, int, tuple[float, ...] | None, str, str]:
+    def key(self) -> tuple[Any, ...]:
+        """What makes two jobs the same run (equal keys run once)."""
         c = self.config
-        return (self.scenario.left, self.scenario.right, c.fixed_greens_s, c.controller, c.sensor)
+        vision = repr(c.vision) if c.sensor == "vision" else None
+        return (
+            self.scenario.left,
+            self.scenario.right,
+            c.fixed_greens_s,
+            c.controller,
+            c.sensor,
+            c.seed,
+            c.duration_s,
+            vision,
+        )
 
 
 def _run_job(args: tuple[Job, TwoRingNetwork]) -> tuple[Job, RunResult]:
