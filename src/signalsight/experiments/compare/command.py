@@ -86,6 +86,14 @@ def register(*, app: typer.Typer) -> None:
                 "latency_s=0.5, condition=night. Repeatable.",
             ),
         ] = None,
+        controller_option: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--controller-option",
+                help="NAME:KEY=VALUE set on top of NAME's tuned setting in the evaluation runs, "
+                "e.g. lookahead:inputs=counts (an ablation). Repeatable.",
+            ),
+        ] = None,
         as_json: Annotated[bool, typer.Option("--json", help="Print JSON only.")] = False,
     ) -> None:
         """Every controller on every scenario over many seeds: tuned baselines, bootstrap CIs,
@@ -102,6 +110,7 @@ def register(*, app: typer.Typer) -> None:
         from signalsight.experiments.compare.report import rich_table, write_outputs
         from signalsight.experiments.compare.scenarios import parse_scenarios
         from signalsight.experiments.compare.tasks import Store
+        from signalsight.sim.controllers import get_controller
         from signalsight.vision.sensor import VisionConfig
 
         names_list = [c.strip() for c in controllers.split(",") if c.strip()]
@@ -114,6 +123,17 @@ def register(*, app: typer.Typer) -> None:
                     f"{', '.join(sorted(known))}"
                 )
         replace(VisionConfig(), **dict(vision))  # a bad value fails here, in one line
+        fixed_options: dict[str, tuple[tuple[str, Any], ...]] = {}
+        for item in controller_option or ():
+            name, sep, pair = item.partition(":")
+            if not sep or name not in names_list:
+                raise ValueError(
+                    f"--controller-option expects NAME:KEY=VALUE with NAME one of --controllers, "
+                    f"got {item!r}"
+                )
+            ((key, value),) = _parse_pairs([pair], "--controller-option")
+            get_controller(name).check_options({key: value})
+            fixed_options[name] = (*fixed_options.get(name, ()), (key, value))
         check_request(  # before anything is written to --out
             names_list,
             reference,
@@ -151,6 +171,7 @@ def register(*, app: typer.Typer) -> None:
                 store=store,
                 progress=progress,
                 vision=vision,
+                fixed_options=fixed_options,
             )
         for f in result.failures:
             err.print(

@@ -165,10 +165,13 @@ def compare(
     store: Store | None = None,
     progress: Progress | None = None,
     vision: tuple[tuple[str, Any], ...] = (),
+    fixed_options: dict[str, tuple[tuple[str, Any], ...]] | None = None,
 ) -> Comparison:
     """Tune, evaluate and summarise (see the package docstring). Controllers that read no
     camera (fixed plans) are evaluated with the truth sensor under ``sensor="vision"`` too:
-    their runs are the same, without the rendering."""
+    their runs are the same, without the rendering. ``fixed_options`` (controller name → option
+    pairs) are set on top of the tuned setting in the evaluation runs only (ablations: the same
+    tuned controller, one input changed)."""
     from signalsight.sim.controllers import get_controller
 
     check_request(
@@ -192,6 +195,10 @@ def compare(
             cand = best.get((spec.name, name), (Candidate(), {}))[0]
             if name == BEST_FIXED and cand.greens_s is None:
                 raise ValueError("best-fixed needs --tune-seeds >= 1 to find its plan")
+            options = cand.options
+            extra = (fixed_options or {}).get(name, ())
+            if extra:
+                options = tuple({**dict(cand.options), **dict(extra)}.items())
             blind = get_controller("fixed" if name == BEST_FIXED else name).camera_input
             run_sensor = "truth" if blind == "nothing" else sensor
             tasks[(spec.name, name)] = [
@@ -200,7 +207,7 @@ def compare(
                     name,
                     s,
                     run_sensor,
-                    cand.options,
+                    options,
                     cand.greens_s,
                     duration_s,
                     "eval",
