@@ -374,3 +374,22 @@ def test_sumo_actuated_on_cameras_never_reads_the_truth_sensor(scenario, monkeyp
     row = net_row(run(short, cfg))
     assert calls == [] and row["guard_violations"] == 0
     assert len(set(overrides)) == 8  # one virtual loop per approach lane
+
+
+@pytest.mark.sumo
+def test_four_arm_peak_profile_slices_the_demand(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from signalsight.sim.fourarm import DEFAULT_DEMAND_VEH_H, PEAK_PROFILE, build_four_arm
+
+    built = build_four_arm(tmp_path, end_s=600.0, profile=PEAK_PROFILE)
+    flows = ET.parse(built.route_file).getroot().findall("flow")
+    assert len(flows) == len(PEAK_PROFILE) * len(DEFAULT_DEMAND_VEH_H)
+    assert len({f.get("id") for f in flows}) == len(flows)
+    begins = sorted({float(f.get("begin")) for f in flows})
+    assert begins == [100.0 * i for i in range(len(PEAK_PROFILE))]
+    ns = [f for f in flows if f.get("id").startswith("NS_")]
+    rates = [float(f.get("period")[4:-1]) * 3600 for f in sorted(ns, key=lambda f: f.get("id"))]
+    assert rates == pytest.approx([520.0 * m for m in PEAK_PROFILE], rel=1e-4)
+    with pytest.raises(ValueError, match="multipliers"):
+        build_four_arm(tmp_path / "bad", end_s=600.0, profile=(1.0, -0.5))

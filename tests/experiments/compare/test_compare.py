@@ -116,6 +116,14 @@ def test_compare_command_writes_json_csv_and_a_figure(tmp_path, capsys):
         pytest.param(["--scenarios", "moon"], "unknown scenario", id="scenario"),
         pytest.param(["--seeds", "0"], "--seeds must be >= 1", id="no-seeds"),
         pytest.param(["--reference", "actuated"], "--reference 'actuated'", id="reference"),
+        pytest.param(["--vision-option", "zoom=2"], "not a camera setting", id="vision-key"),
+        pytest.param(["--vision-option", "miss_rate=1.5"], "miss_rate", id="vision-value"),
+        pytest.param(
+            ["--controller-option", "actuated:max_gap_s=2"], "NAME one of", id="option-name"
+        ),
+        pytest.param(
+            ["--controller-option", "smart:hold_s=2"], "has no option 'hold_s'", id="option-key"
+        ),
         pytest.param(
             ["--address", "tcp://127.0.0.1:9"],
             "cannot reach the Dask scheduler",
@@ -141,3 +149,42 @@ def test_bad_compare_input_is_one_line_and_exit_2(capsys, extra, match):
     assert main(argv) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert err[-1].startswith("signalsight: error:") and match in err[-1], err
+
+
+def test_ablation_options_reach_the_evaluation_runs_only_and_key_them(tmp_path):
+    """--controller-option sets options on top of the tuned setting in the evaluation runs;
+    --vision-option keys vision runs; a controller that reads no camera runs on truth."""
+    store = Store(tmp_path)
+    specs = parse_scenarios("80/20")
+    base = compare(
+        specs,
+        ["fixed", "lookahead"],
+        seeds=1,
+        tune_seeds=0,
+        duration_s=60.0,
+        workers=1,
+        store=store,
+    )
+    counts = compare(
+        specs,
+        ["fixed", "lookahead"],
+        seeds=1,
+        tune_seeds=0,
+        duration_s=60.0,
+        workers=1,
+        store=store,
+        fixed_options={"lookahead": (("inputs", "counts"),)},
+    )
+    look = lambda c: next(r for r in c.rows if r["controller"] == "lookahead")  # noqa: E731
+    assert look(base)["mean"] != look(counts)["mean"]
+    assert len(list(store.dir.glob("*.json"))) == 3  # fixed once, lookahead twice
+    from signalsight.experiments.compare.tasks import Task
+
+    spec = specs[0]
+    plain = Task(spec, "lookahead", 0, "vision")
+    missing = Task(spec, "lookahead", 0, "vision", vision=(("miss_rate", 0.1),))
+    assert plain.key() != missing.key()
+    assert (
+        Task(spec, "lookahead", 0, "truth", vision=(("miss_rate", 0.1),)).key()
+        == Task(spec, "lookahead", 0, "truth").key()
+    )

@@ -8,9 +8,11 @@ from signalsight.experiments.compare.scenarios import parse_scenarios
 def test_paper_means_the_eight_groups_and_names_can_be_mixed():
     names = [s.name for s in parse_scenarios("paper")]
     assert names == ["0.100", "0.125", "0.150", "0.175", "50/50", "60/40", "70/30", "80/20"]
-    mixed = parse_scenarios("80/20, four-arm")
-    assert [s.name for s in mixed] == ["80/20", "four-arm"]
+    mixed = parse_scenarios("80/20, four-arm, four-arm-peak, four-arm-balanced")
+    assert [s.name for s in mixed] == ["80/20", "four-arm", "four-arm-peak", "four-arm-balanced"]
     assert mixed[0].is_ring and not mixed[1].is_ring
+    keys = {s.builtin for s in mixed[1:]}
+    assert keys == {"four-arm", "four-arm-peak", "four-arm-balanced"}
 
 
 def test_toml_paths_are_relative_to_the_file(tmp_path):
