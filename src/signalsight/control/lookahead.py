@@ -171,6 +171,7 @@ class LookaheadController:
 
     def __init__(self, config: LookaheadConfig) -> None:
         self.config = config
+        self._lanes = config.lanes
         self._lane_stages: dict[str, tuple[int, ...]] = {}
         for k, lanes in enumerate(config.stage_lanes):
             for lane in lanes:
@@ -181,10 +182,6 @@ class LookaheadController:
         self.plans = 0
         self._estimates = {lane: _CountEstimate(self.config.rate_tau_s) for lane in self._lanes}
         self._red_since: dict[int, float] = {}
-
-    @property
-    def _lanes(self) -> tuple[str, ...]:
-        return self.config.lanes
 
     # --- what is in view ---------------------------------------------------------------------
 
