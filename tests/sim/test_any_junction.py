@@ -393,3 +393,22 @@ def test_four_arm_peak_profile_slices_the_demand(tmp_path):
     assert rates == pytest.approx([520.0 * m for m in PEAK_PROFILE], rel=1e-4)
     with pytest.raises(ValueError, match="multipliers"):
         build_four_arm(tmp_path / "bad", end_s=600.0, profile=(1.0, -0.5))
+
+
+def test_lookahead_serves_a_left_lane_in_its_protected_stage_not_beside_oncoming_traffic(
+    scenario,
+):
+    """On the four-arm junction the left-turn lanes are permitted (``g``) in the through stage
+    and protected in their own: the look-ahead model discharges them only in the protected
+    one (taking them as discharged at saturation beside the oncoming traffic starved them)."""
+    from signalsight.sim.controllers import stage_approach_lanes, stage_served_lanes
+    from signalsight.sim.setup import prepare_net
+
+    junction = prepare_net(
+        scenario, qmax_veh_h=1800.0, min_amber_s=3.0, min_all_red_s=0.0, fixed_greens_s=None
+    ).junction
+    every, served = stage_approach_lanes(junction), stage_served_lanes(junction)
+    lefts = {lane for lane in junction.lanes if lane.endswith("_1")}
+    assert lefts and lefts & set(every[0])  # permitted beside the through traffic ...
+    assert not lefts & set(served[0])  # ... but not served there
+    assert {lane for k in range(junction.n_stages) for lane in served[k]} == set(junction.lanes)

@@ -186,11 +186,21 @@ def _option(ctx: ControllerContext, key: str, default: Any) -> Any:
     return default if value is None else value
 
 
+def stage_served_lanes(junction: Junction) -> tuple[tuple[str, ...], ...]:
+    """Per stage, the approach lanes it discharges at saturation: its critical lanes (a lane
+    with a protected link in the stage, or one only ever permitted). A lane that is permitted
+    here but protected in another stage (a left-turn lane beside the oncoming through traffic)
+    is not: its vehicles mostly wait for their protected stage. A stage with no such lane keeps
+    all its approach lanes."""
+    every = stage_approach_lanes(junction)
+    return tuple(junction.critical_lanes(k) or every[k] for k in range(junction.n_stages))
+
+
 def _lookahead(ctx: ControllerContext) -> Controller:
     j = ctx.junction
     return LookaheadController(
         LookaheadConfig(
-            stage_approach_lanes(j),
+            stage_served_lanes(j),
             tuple(s.amber_s + s.all_red_s for s in j.stages),
             min_green_s=float(_option(ctx, "min_green_s", ctx.rules.min_green_s)),
             max_green_s=float(_option(ctx, "max_green_s", ctx.rules.max_green_s)),
