@@ -33,7 +33,8 @@ from enum import StrEnum
 from typing import Any
 
 from signalsight.control.eventlog import NULL_LOG, EventLog
-from signalsight.traffic.measurements import LaneApproach, Measurements
+from signalsight.control.readings import check_count, sensor_view
+from signalsight.traffic.measurements import Measurements
 
 __all__ = [
     "CheckedMeasurements",
@@ -155,42 +156,6 @@ class CheckedMeasurements(Measurements):
     ``excluded`` — the lanes whose data was dropped for this read."""
 
     excluded: frozenset[str] = field(default_factory=frozenset)
-
-
-def _view(raw: object, excluded: set[str]) -> tuple[dict[str, int], dict[str, float]]:
-    """The sensor's queues and gaps, without the excluded lanes' (malformed values dropped)."""
-    queue: dict[str, int] = {}
-    for lane, n in (getattr(raw, "queue_veh", None) or {}).items():
-        if lane not in excluded and isinstance(n, int) and not isinstance(n, bool) and n >= 0:
-            queue[lane] = n
-    gap: dict[str, float] = {}
-    for lane, g in (getattr(raw, "gap_s", None) or {}).items():
-        ok = isinstance(g, (int, float)) and not isinstance(g, bool) and g >= 0
-        if lane not in excluded and ok:
-            gap[lane] = float(g)
-    return queue, gap
-
-
-def check_count(value: object, max_count: float) -> tuple[int | None, str | None]:
-    """A raw count as an integer, or ``None`` and why it is rejected.
-
-    >>> check_count(3, 10), check_count(2.0, 10)[0], check_count("3", 10)
-    ((3, None), 2, (None, "expected an integer count, got '3'"))
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return None, f"expected an integer count, got {value!r}"
-    if isinstance(value, float):
-        if not math.isfinite(value) or value != int(value):
-            return None, f"expected an integer count, got {value!r}"
-        value = int(value)
-    if value < 0:
-        return None, f"expected a count >= 0, got {value}"
-    if value > max_count:
-        return (
-            None,
-            f"count {value} is above saturation flow for the interval (max {max_count:.1f})",
-        )
-    return int(value), None
 
 
 class _Lane:
@@ -352,12 +317,7 @@ class HealthMonitor:
                 excluded.add(lane)
         self._excluded = frozenset(excluded)
         counts = {lane: c for lane, c in good.items() if lane not in excluded}
-        queue, gap = _view(raw, excluded)
-        approach = {
-            lane: a
-            for lane, a in (getattr(raw, "approach", None) or {}).items()
-            if lane not in excluded and isinstance(a, LaneApproach)
-        }
+        queue, gap, approach = sensor_view(raw, excluded)
         return CheckedMeasurements(
             t_s=t_s,
             since_s=since,
