@@ -110,6 +110,17 @@ DetectorOptionOpt = Annotated[
         "weights=yolov4-tiny.weights (darknet) or model=yolov8n.onnx (onnx). Repeatable.",
     ),
 ]
+MissRateOpt = Annotated[
+    float,
+    typer.Option(
+        "--miss-rate",
+        help="Vision: lose each detection with this probability (seeded; ablations).",
+    ),
+]
+LatencyOpt = Annotated[
+    float,
+    typer.Option("--latency", help="Vision: extra seconds between a frame and its processing."),
+]
 ConditionOpt = Annotated[
     str, typer.Option("--condition", help="Camera light/weather: day, dusk, night, rain, fog.")
 ]

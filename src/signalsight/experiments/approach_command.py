@@ -13,6 +13,7 @@ __all__ = ["register"]
 
 
 def register(*, evaluate_app: typer.Typer) -> None:
+    from signalsight.cli import LatencyOpt, MissRateOpt
     from signalsight.vision.render import CONDITION_NAMES
 
     @evaluate_app.command("approach")
@@ -35,12 +36,8 @@ def register(*, evaluate_app: typer.Typer) -> None:
         controller: Annotated[
             str, typer.Option("--controller", help="A controller that reads the approach view.")
         ] = "lookahead",
-        miss_rate: Annotated[
-            float, typer.Option("--miss-rate", help="Lose each detection with this probability.")
-        ] = 0.0,
-        latency: Annotated[
-            float, typer.Option("--latency", help="Extra seconds between a frame and its use.")
-        ] = 0.0,
+        miss_rate: MissRateOpt = 0.0,
+        latency: LatencyOpt = 0.0,
         jobs: Annotated[
             int, typer.Option("--jobs", help="Worker processes (0: one per core).")
         ] = 0,

@@ -29,6 +29,8 @@ def register(*, app: typer.Typer) -> None:
         DetectorOptionOpt,
         FormulaOpt,
         JsonOpt,
+        LatencyOpt,
+        MissRateOpt,
         SeedOpt,
         VideoOpt,
         _parse_greens,
@@ -158,19 +160,8 @@ def register(*, app: typer.Typer) -> None:
         backend: BackendOpt = "bundled",
         detector_option: DetectorOptionOpt = None,
         condition: ConditionOpt = "day",
-        miss_rate: Annotated[
-            float,
-            typer.Option(
-                "--miss-rate",
-                help="Vision: lose each detection with this probability (seeded; ablations).",
-            ),
-        ] = 0.0,
-        latency: Annotated[
-            float,
-            typer.Option(
-                "--latency", help="Vision: extra seconds between a frame and its processing."
-            ),
-        ] = 0.0,
+        miss_rate: MissRateOpt = 0.0,
+        latency: LatencyOpt = 0.0,
         video: VideoOpt = None,
         as_json: JsonOpt = False,
     ) -> None:
