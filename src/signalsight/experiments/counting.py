@@ -1,7 +1,7 @@
 """``signalsight count`` (any video or stream) and ``signalsight evaluate count`` (rendered truth).
 
 Evaluation (``evaluate_counting``): for each eval seed one SUMO run of the two-ring map (fixed-time
-control, vehicle amounts from :func:`signalsight.vision.dataset.scene_spec`) is recorded once and
+control, vehicle amounts from :func:`signalsight.sim.dataset.scene_spec`) is recorded once and
 filmed by the four junction cameras under each condition at the highest requested frame rate;
 lower rates take every k-th frame. Each (frame rate, detector, tracker) gets one tracker per camera
 whose tracks feed every counter variant side by side (the paper's counter, its ablations and
@@ -10,7 +10,7 @@ robustness options, supervision's LineZone), so all counters see the same tracks
 * Tracking: HOTA, MOTA, IDF1 and id switches by ``trackers.eval`` against the renderer's MOT
   ground truth. ``trackers.eval`` scores MOT class 1 only (TrackEval's pedestrian convention)
   and treats class 8 as a distractor, so the ground truth is rewritten for it: a vehicle that is a
-  detection *target* (:func:`signalsight.vision.dataset.is_target`: >= 50 % visible, >= 1/45 of the
+  detection *target* (:func:`signalsight.vision.labels.is_target`: >= 50 % visible, >= 1/45 of the
   frame tall) becomes class 1, any other visible vehicle class 8 (a track on it is no error).
 * Counting: true = the renderer's stop-line crossings of the camera's lane (front bumper, every
   SUMO step). The counter fires later (when the box centre passes the sector border) so the
@@ -246,7 +246,7 @@ class CountingConfig:
             (the renderer's boxes with seeded misses, jitter and merges).
         trackers: tracker names.
         counters: counter presets (``COUNTER_PRESETS``) and/or ``linezone``.
-        seeds: eval seeds (``signalsight.vision.dataset.EVAL_SEEDS``).
+        seeds: eval seeds (``signalsight.vision.labels.EVAL_SEEDS``).
         duration_s: filmed seconds per seed (after ``warmup_s``).
         warmup_s: simulated seconds before filming starts (queues form).
         truth_min_visibility: visibility below which ``truth-boxes`` leaves a vehicle out.
@@ -268,7 +268,7 @@ class CountingConfig:
     score_from_s: float = 12.0
 
     def __post_init__(self) -> None:
-        from signalsight.vision.dataset import check_split
+        from signalsight.vision.labels import check_split
         from signalsight.vision.render import CONDITIONS
 
         if not self.fps:
@@ -382,10 +382,10 @@ class _Combo:
 def _record_run(seed: int, duration_s: float, warmup_s: float, step_s: float):
     """One seeded SUMO run: the camera rig and the vehicle poses at every step after warm-up."""
     from signalsight.sim.cameras import build_camera_rig, vehicle_poses
+    from signalsight.sim.dataset import scene_spec
     from signalsight.sim.network import JUNCTION_ID, build_two_ring_network
     from signalsight.sim.runner import RunConfig, run_ring
     from signalsight.sim.scenario import RingScenario
-    from signalsight.vision.dataset import scene_spec
 
     spec = scene_spec(seed, pose_jitter=False)
     workdir = Path(tempfile.mkdtemp(prefix="signalsight-count-"))
@@ -480,7 +480,7 @@ class _Filming:
         self._cache: dict[tuple[int, str], tuple[int, sv.Detections]] = {}
 
     def on_frame(self, camera: Any, index: int, t_s: float, frame: Any) -> None:
-        from signalsight.vision.dataset import is_target
+        from signalsight.vision.labels import is_target
 
         log_ = self.recorder.logs[camera.name]
         truth = log_.frames[-1]

@@ -1,7 +1,7 @@
 """``signalsight evaluate detect`` and ``signalsight bench detect``.
 
 ``evaluate detect`` runs a detector backend on labelled frames from seeded SUMO runs of the
-two-ring map (:func:`signalsight.vision.dataset.labelled_frames`, ``split="eval"``: seeds, poses,
+two-ring map (:func:`signalsight.sim.dataset.labelled_frames`, ``split="eval"``: seeds, poses,
 colours never used in training) and scores it per condition against the renderer's ground truth
 (:mod:`signalsight.vision.detect.evaluate`: greedy matching at ``--iou``, vehicles under 50 %
 visible or tiny are ignore regions). ``bgsub`` is stateful: each camera gets its own model, fed
@@ -187,7 +187,7 @@ def evaluate_backend(
     ``config.warmup_frames`` extra frames before the scored ones (the scored frames are the same
     simulated instants as for the other backends).
     """
-    from signalsight.vision.dataset import labelled_frames
+    from signalsight.sim.dataset import labelled_frames
     from signalsight.vision.detect.evaluate import MetricsAccumulator
 
     probe = make_detector()
@@ -304,7 +304,7 @@ def evaluate_detect_command(
 
     conds = _split_names(conditions, ("day", "dusk", "night", "rain", "fog"), "--conditions")
     seed_list = parse_seeds(seeds)
-    from signalsight.vision.dataset import check_split
+    from signalsight.vision.labels import check_split
 
     for seed in seed_list:
         check_split(seed, "eval")

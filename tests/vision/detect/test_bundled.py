@@ -4,7 +4,7 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 
-from signalsight.vision.dataset import is_target, labelled_frames
+from signalsight.sim.dataset import labelled_frames
 from signalsight.vision.detect.base import create_detector
 from signalsight.vision.detect.bundled import (
     BundledConfig,
@@ -14,6 +14,7 @@ from signalsight.vision.detect.bundled import (
     letterbox,
 )
 from signalsight.vision.detect.evaluate import MetricsAccumulator, match_frame
+from signalsight.vision.labels import is_target
 
 
 @pytest.fixture(scope="module")

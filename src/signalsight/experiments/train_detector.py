@@ -1,6 +1,6 @@
 """Train the bundled vehicle detector on synthetic camera frames and export it to ONNX.
 
-``python -m signalsight.vision.detect.train --out PATH [--seed 0] [--frames N] [--epochs E]``
+``python -m signalsight.experiments.train_detector --out PATH [--seed 0] [--frames N] [--epochs E]``
 
 1. **Data**: ``labelled_frames(split="train")`` over many training seeds (each seed: its own SUMO
    run, vehicle amounts, camera poses, colours, textures, noise and jittered light), conditions
@@ -19,7 +19,9 @@
    JSON beside it.
 
 Needs PyTorch (the ``train`` extra: ``pip install torch==2.13.0 onnx``); running the model needs
-only onnxruntime.
+only onnxruntime. (It lives in ``experiments/`` because its data come from SUMO runs, which
+``vision/`` never imports; the shipped model's card records the command under its old path,
+``python -m signalsight.vision.detect.train``.)
 """
 
 from __future__ import annotations
@@ -37,13 +39,9 @@ from typing import Any
 
 import numpy as np
 
-from signalsight.vision.dataset import (
-    CONDITIONS_TRAIN,
-    TRAIN_SEEDS,
-    is_target,
-    labelled_frames,
-)
+from signalsight.sim.dataset import labelled_frames
 from signalsight.vision.detect.bundled import letterbox
+from signalsight.vision.labels import CONDITIONS_TRAIN, TRAIN_SEEDS, is_target
 
 __all__ = [
     "INPUT_HW",
@@ -489,7 +487,7 @@ def train_and_export(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m signalsight.vision.detect.train", description=__doc__.split("\n")[0]
+        prog="python -m signalsight.experiments.train_detector", description=__doc__.split("\n")[0]
     )
     parser.add_argument("--out", type=Path, required=True, help="ONNX file to write")
     parser.add_argument("--seed", type=int, default=0)
@@ -532,7 +530,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     card.update(
         {
-            "command": "python -m signalsight.vision.detect.train "
+            "command": "python -m signalsight.experiments.train_detector "
             + " ".join(argv or sys.argv[1:]),
             "data": {
                 "n_frames": len(data["images"]),
