@@ -163,8 +163,11 @@ def decode_centernet(
     if len(scores) > 1:
         order = np.argsort(-scores, kind="stable")
         xyxy, scores = xyxy[order], scores[order]
-        nms = sv.box_non_max_suppression(np.concatenate([xyxy, scores[:, None]], 1), nms_iou)
-        xyxy, scores = xyxy[nms], scores[nms]
+        kept = sv.Detections(
+            xyxy=xyxy, confidence=scores, class_id=np.zeros(len(scores), int)
+        ).with_nms(threshold=nms_iou, class_agnostic=True)
+        xyxy = kept.xyxy.astype(np.float32)
+        scores = np.asarray(kept.confidence, np.float32)
     if len(scores) == 0:
         return empty_detections()
     n = len(scores)
