@@ -67,7 +67,9 @@ def planted_bias():
 
 def test_planted_raw_output_decodes_to_known_boxes_in_frame_pixels(tmp_path):
     cfg, weights = write_tiny(tmp_path, planted_bias())
-    det = DarknetDetector(cfg=str(cfg), weights=str(weights), names=NAMES, input_size_px=64)
+    det = DarknetDetector(
+        cfg=str(cfg), weights=str(weights), names=NAMES, input_size_px=64, letterbox=False
+    )
     d = det.detect(np.full((64, 128, 3), 90, np.uint8))  # stretched 2x horizontally
     # cells of the 2x2 grid centred at (16, 16), (48, 16), ... in the 64x64 input, 16x16 each;
     # back in the 128x64 frame: x doubled
@@ -76,6 +78,18 @@ def test_planted_raw_output_decodes_to_known_boxes_in_frame_pixels(tmp_path):
     np.testing.assert_allclose(d.xyxy[order], expect, atol=0.5)
     assert d.data["class_name"].tolist() == ["car"] * 4
     assert np.all(d.confidence > 0.99)
+
+
+def test_letterbox_is_the_default_and_maps_boxes_back(tmp_path):
+    cfg, weights = write_tiny(tmp_path, planted_bias())
+    det = DarknetDetector(cfg=str(cfg), weights=str(weights), names=NAMES, input_size_px=64)
+    assert det.config.letterbox is True
+    d = det.detect(np.full((64, 128, 3), 90, np.uint8))  # scale 0.5, 16 px grey above and below
+    # input cells centred at y 16 and 48 (16x16 boxes) -> frame y (16 - 16) / 0.5 = 0 and 64,
+    # clipped to the 64 px frame; x halved back
+    order = np.lexsort((d.xyxy[:, 0], d.xyxy[:, 1]))
+    expect = [[16, 0, 48, 16], [80, 0, 112, 16], [16, 48, 48, 64], [80, 48, 112, 64]]
+    np.testing.assert_allclose(d.xyxy[order], expect, atol=0.5)
 
 
 def test_batch_equals_single_frames(tmp_path):

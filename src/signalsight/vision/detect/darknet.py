@@ -1,10 +1,14 @@
 """``darknet``: YOLOv4-Tiny (the paper's detector) and other Darknet YOLOs through OpenCV DNN.
 
-The user brings a ``.cfg`` and its ``.weights`` (nothing is downloaded). Frames are resized into
-the network input (stretched like Darknet by default, ``letterbox=True`` keeps the aspect), a
-batch of frames goes through one forward pass (``cv2.dnn.blobFromImages``), the YOLO layers'
-outputs are decoded (:func:`signalsight.vision.detect.yolo.decode_darknet`), class-aware NMS runs
-and only the vehicle classes are kept.
+The user brings a ``.cfg`` and its ``.weights`` (nothing is downloaded). Frames are letterboxed
+into the network input by default (aspect kept, grey padding; ``letterbox=False`` stretches them
+as Darknet itself does; issue 15 found a COCO YOLO missing, stretched, a bus in a street photo
+that it found letterboxed), a batch of frames goes through one forward pass
+(``cv2.dnn.blobFromImages``), the YOLO layers' outputs are decoded
+(:func:`signalsight.vision.detect.yolo.decode_darknet`) into the vehicle classes only, and
+class-agnostic NMS merges the boxes of one vehicle
+(:func:`signalsight.vision.detect.yolo.nms_vehicles`: a car box with a truck box inside is one
+vehicle; ``class_agnostic_nms=False`` goes back to class-aware NMS).
 
 The weights file is checked against the cfg before OpenCV sees it (:func:`darknet_weight_count`):
 a file of the wrong size raises ``ValueError`` naming both files and the expected and actual
@@ -26,7 +30,9 @@ import supervision as sv
 
 from signalsight.vision.detect.base import check_frame, register_detector
 from signalsight.vision.detect.yolo import (
+    NMS_CONTAINMENT,
     VEHICLE_CLASSES,
+    check_containment,
     config_options,
     decode_darknet,
     letterbox,
@@ -152,9 +158,15 @@ class DarknetConfig:
             letterboxed into 416x256 (``letterbox=True``) costs ~60 % of 416x416 with the same
             weights (YOLO is fully convolutional).
         conf_threshold: minimum class confidence (objectness x class probability).
-        nms_iou: IoU above which a lower-confidence box of the same class is suppressed.
+        nms_iou: IoU above which a lower-confidence box is suppressed.
         classes: class names kept (vehicles by default).
-        letterbox: keep the frame's aspect with grey padding (``False``: stretch, as Darknet).
+        letterbox: keep the frame's aspect with grey padding (default; ``False``: stretch, as
+            Darknet does).
+        class_agnostic_nms: boxes of different kept classes suppress each other, so one vehicle
+            is one box with the class of its best box (``False``: class-aware NMS, a car and a
+            truck box on the same pickup both stay).
+        nms_containment: a box with at least this fraction of its area inside a higher-scoring
+            box is suppressed too (``None``: IoU only).
     """
 
     weights: str
@@ -165,7 +177,9 @@ class DarknetConfig:
     conf_threshold: float = 0.25
     nms_iou: float = 0.45
     classes: tuple[str, ...] = field(default=VEHICLE_CLASSES)
-    letterbox: bool = False
+    letterbox: bool = True
+    class_agnostic_nms: bool = True
+    nms_containment: float | None = NMS_CONTAINMENT
 
     def __post_init__(self) -> None:
         for name in ("input_size_px", "input_height_px"):
@@ -176,6 +190,7 @@ class DarknetConfig:
             raise ValueError(f"conf_threshold must be in [0, 1], got {self.conf_threshold}")
         if not 0.0 < self.nms_iou <= 1.0:
             raise ValueError(f"nms_iou must be in (0, 1], got {self.nms_iou}")
+        check_containment(self.nms_containment)
 
 
 @register_detector("darknet")
@@ -277,6 +292,15 @@ class DarknetDetector:
                 keep_ids=self.keep_ids,
             )
             results.append(
-                postprocess(xyxy, conf, cls, transforms[k], self.names, self._config.nms_iou)
+                postprocess(
+                    xyxy,
+                    conf,
+                    cls,
+                    transforms[k],
+                    self.names,
+                    self._config.nms_iou,
+                    class_agnostic=self._config.class_agnostic_nms,
+                    containment=self._config.nms_containment,
+                )
             )
         return results

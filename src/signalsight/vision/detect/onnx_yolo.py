@@ -6,6 +6,9 @@ centre y, width, height in input pixels, objectness, class probabilities) and YO
 ``[B, 4 + C, N]`` (centre, size, class scores). Input: ``[B, 3, H, W]`` float RGB in [0, 1],
 letterboxed (Ultralytics' export convention). A fixed batch dimension of 1 means frames run one
 by one; a dynamic batch dimension runs :meth:`OnnxYoloDetector.detect_batch` in one call.
+
+Only the vehicle classes are decoded, and class-agnostic NMS merges the boxes of one vehicle
+(:func:`signalsight.vision.detect.yolo.nms_vehicles`; ``class_agnostic_nms=False``: class-aware).
 """
 
 from __future__ import annotations
@@ -19,7 +22,9 @@ import supervision as sv
 
 from signalsight.vision.detect.base import check_frame, register_detector
 from signalsight.vision.detect.yolo import (
+    NMS_CONTAINMENT,
     VEHICLE_CLASSES,
+    check_containment,
     config_options,
     decode_yolo_tensor,
     detect_layout,
@@ -41,10 +46,14 @@ class OnnxYoloConfig:
         names: class names: ``None`` (COCO's 80), a ``.names`` file (one a line), or a list.
         input_size_px: input side when the model's input shape is dynamic (else the model's).
         conf_threshold: minimum class confidence.
-        nms_iou: IoU above which a lower-confidence box of the same class is suppressed.
+        nms_iou: IoU above which a lower-confidence box is suppressed.
         classes: class names kept (vehicles by default).
         layout: ``auto`` (from the output shape), ``v5`` or ``v8``.
         letterbox: keep the aspect with grey padding (``False``: stretch).
+        class_agnostic_nms: boxes of different kept classes suppress each other, so one vehicle
+            is one box with the class of its best box (``False``: class-aware NMS).
+        nms_containment: a box with at least this fraction of its area inside a higher-scoring
+            box is suppressed too (``None``: IoU only).
         intra_op_num_threads: onnxruntime threads inside one operator (1 = one core).
     """
 
@@ -57,8 +66,11 @@ class OnnxYoloConfig:
     layout: str = "auto"
     letterbox: bool = True
     intra_op_num_threads: int = 1
+    class_agnostic_nms: bool = True
+    nms_containment: float | None = NMS_CONTAINMENT
 
     def __post_init__(self) -> None:
+        check_containment(self.nms_containment)
         if self.input_size_px <= 0:
             raise ValueError(f"input_size_px must be > 0, got {self.input_size_px}")
         if not 0.0 <= self.conf_threshold <= 1.0:
@@ -180,6 +192,15 @@ class OnnxYoloDetector:
             except ValueError as exc:
                 raise ValueError(f"ONNX model {self.path}: {exc}") from None
             results.append(
-                postprocess(xyxy, conf, cls, transforms[k], self.names, self._config.nms_iou)
+                postprocess(
+                    xyxy,
+                    conf,
+                    cls,
+                    transforms[k],
+                    self.names,
+                    self._config.nms_iou,
+                    class_agnostic=self._config.class_agnostic_nms,
+                    containment=self._config.nms_containment,
+                )
             )
         return results
