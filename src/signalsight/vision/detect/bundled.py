@@ -1,8 +1,9 @@
 """The bundled detector (the default backend): a tiny CenterNet shipped in the package, run by ONNX.
 
-The model (``models/tiny_centernet.onnx``, trained by :mod:`signalsight.vision.detect.train` on
-our synthetic cameras, see ``docs/detector.md``) takes a batch of letterboxed ``uint8`` BGR frames
-(``N x 192 x 320 x 3``; the cast and transpose happen inside the graph) and returns, at stride 4,
+The model (``models/tiny_centernet.onnx``, trained by
+:mod:`signalsight.experiments.train_detector` on our synthetic cameras, see ``docs/detector.md``)
+takes a batch of letterboxed ``uint8`` BGR frames (``N x 192 x 320 x 3``; the cast and transpose
+happen inside the graph) and returns, at stride 4,
 
 - ``heat`` ``N x 1 x 48 x 80``: the vehicle-centre score (sigmoid), zero except at 3x3 local maxima;
 - ``box`` ``N x 4 x 48 x 80``: log width and log height in input pixels and the centre's offset
