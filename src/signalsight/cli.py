@@ -348,6 +348,7 @@ def _register_commands() -> None:
     from signalsight.experiments import (
         approach_command,
         counting,
+        detect_command,
         detection,
         junctions,
         safety,
@@ -360,6 +361,7 @@ def _register_commands() -> None:
     app.command("calibrate")(calibrate_command)
     app.command("render")(render_command)
     detection.register(evaluate_app=evaluate_app, bench_app=bench_app)
+    detect_command.register(app=app)
     counting.register(app=app, evaluate_app=evaluate_app)
     approach_command.register(evaluate_app=evaluate_app)
     safety.register(log_app=log_app)

@@ -1,0 +1,352 @@
+"""``signalsight detect``: the boxes, classes and scores a detector backend finds in a photo or in
+each frame of a video, and an annotated copy (supervision's box and label annotators).
+
+:func:`build_detector` turns a backend name, ``--detector-option KEY=VALUE`` pairs and ``--conf``
+into a detector (:func:`signalsight.vision.detect.create_detector`); :func:`detect_source` reads
+the photo or the video, runs it and writes the annotated PNG/JPG or mp4.
+"""
+
+# no `from __future__ import annotations`: typer reads the option annotations
+
+import json
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+__all__ = [
+    "IMAGE_SUFFIXES",
+    "VIDEO_SUFFIXES",
+    "annotate",
+    "build_detector",
+    "detect_source",
+    "detector_options",
+    "register",
+]
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv")
+_THRESHOLD_KEY = {
+    "bundled": "score_threshold",
+    "darknet": "conf_threshold",
+    "onnx": "conf_threshold",
+}
+_NEEDS = {
+    "darknet": ("weights", "weights=FILE.weights (and cfg=FILE.cfg, names=FILE.names for a "
+                "model other than the shipped YOLOv4-Tiny cfg)"),
+    "onnx": ("model", "model=FILE.onnx"),
+}  # fmt: skip
+
+
+def detector_options(
+    backend: str, options: Sequence[str] | None = None, conf: float | None = None
+) -> dict[str, Any]:
+    """The keyword options for ``create_detector(backend, ...)``: ``options`` (``KEY=VALUE``
+    strings, values read as JSON where they parse) and ``conf`` as the backend's threshold.
+    Raises ``ValueError`` on bad syntax, a missing weights/model option or a bad ``conf``."""
+    from signalsight.cli import _parse_pairs
+
+    opts: dict[str, Any] = dict(_parse_pairs(list(options or ()), "--detector-option"))
+    if backend in _NEEDS and _NEEDS[backend][0] not in opts:
+        raise ValueError(f"--backend {backend} needs --detector-option {_NEEDS[backend][1]}")
+    if conf is not None:
+        if backend == "bgsub":
+            raise ValueError("--conf does not apply to --backend bgsub (it has no scores)")
+        if not 0.0 < conf < 1.0:
+            raise ValueError(f"--conf must be in (0, 1), got {conf}")
+        key = _THRESHOLD_KEY.get(backend)
+        if key is not None:
+            if key in opts:
+                raise ValueError(f"give either --conf or --detector-option {key}=..., not both")
+            opts[key] = conf
+    return opts
+
+
+def build_detector(
+    backend: str,
+    options: Sequence[str] | None = None,
+    conf: float | None = None,
+    *,
+    fps_hz: float | None = None,
+) -> Any:
+    """The detector ``backend`` with :func:`detector_options`; ``fps_hz`` (a video's frame rate)
+    goes to ``bgsub`` unless an option sets it. Bad input raises ``ValueError``/``OSError``."""
+    from signalsight.vision.detect.base import create_detector
+
+    opts = detector_options(backend, options, conf)
+    if backend == "bgsub" and fps_hz is not None and "fps_hz" not in opts:
+        opts["fps_hz"] = fps_hz
+    try:
+        return create_detector(backend, **opts)
+    except TypeError as exc:  # an option the backend's config does not have
+        raise ValueError(f"--detector-option: {exc}") from None
+
+
+def annotate(image: np.ndarray, detections: Any) -> np.ndarray:
+    """A copy of ``image`` with the boxes and ``class score`` labels drawn."""
+    import supervision as sv
+
+    out = image.copy()
+    if len(detections) == 0:
+        return out
+    thick = max(1, round(min(image.shape[:2]) / 300))
+    scale = max(0.35, min(image.shape[:2]) / 900)
+    labels = [
+        f"{n} {float(c):.2f}"
+        for n, c in zip(detections.data["class_name"], detections.confidence, strict=True)
+    ]
+    out = sv.BoxAnnotator(thickness=thick).annotate(out, detections)
+    out = sv.LabelAnnotator(text_scale=scale, text_padding=2).annotate(out, detections, labels)
+    return out
+
+
+def _rows(frame: int, detections: Any) -> list[dict[str, Any]]:
+    conf = detections.confidence
+    if conf is None:
+        conf = np.ones(len(detections), np.float32)
+    return [
+        {
+            "frame": frame,
+            "class_name": str(n),
+            "score": round(float(c), 4),
+            "xyxy": [round(float(v), 2) for v in box],
+        }
+        for n, c, box in zip(detections.data["class_name"], conf, detections.xyxy, strict=True)
+    ]
+
+
+def _kind(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix in IMAGE_SUFFIXES:
+        return "image"
+    if suffix in VIDEO_SUFFIXES:
+        return "video"
+    return "unknown"
+
+
+def _read_image(path: Path) -> np.ndarray | None:
+    import cv2
+
+    data = np.fromfile(str(path), dtype=np.uint8)
+    if data.size == 0:
+        return None
+    img = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    return img if img is not None and img.size else None
+
+
+def detect_source(
+    source: Path,
+    backend: str,
+    options: Sequence[str] | None = None,
+    conf: float | None = None,
+    *,
+    out: Path | None = None,
+    max_frames: int = 0,
+    on_frame: Callable[[int, int], None] | None = None,
+) -> tuple[list[dict[str, Any]], int, Path | None]:
+    """Run ``backend`` on the photo or video ``source``.
+
+    Returns the detections (one dict per box: ``frame``, ``class_name``, ``score``, ``xyxy``),
+    the number of frames read and the annotated copy written into ``out`` (``None`` without
+    ``out``): ``<stem>_<backend>.png`` (``.jpg`` for a JPEG) or ``<stem>_<backend>.mp4``.
+    ``max_frames`` > 0 stops a video after that many frames. ``on_frame(done, total)`` reports a
+    video's progress after each frame (``total`` 0 when the video does not say).
+    """
+    import cv2
+
+    detector_options(backend, options, conf)  # bad options fail before any decoding
+    if not source.exists():
+        raise FileNotFoundError(f"no such file: {source}")
+    if not source.is_file():
+        raise ValueError(f"not a file: {source}")
+    kind = _kind(source)
+    image = _read_image(source) if kind in ("image", "unknown") else None
+    if kind == "image" and image is None:
+        raise ValueError(f"cannot read {source} as an image (empty, truncated or not a picture)")
+    if image is not None:
+        if backend == "bgsub":
+            raise ValueError(
+                "--backend bgsub learns the background from a video's frames: give it a video, "
+                "not a photo"
+            )
+        detector = build_detector(backend, options, conf)
+        d = detector.detect(image)
+        written = None
+        if out is not None:
+            suffix = ".jpg" if source.suffix.lower() in (".jpg", ".jpeg") else ".png"
+            written = _out_dir(out) / f"{source.stem}_{backend}{suffix}"
+            if not cv2.imwrite(str(written), annotate(image, d)):
+                raise OSError(f"cannot write {written}")
+        return _rows(0, d), 1, written
+
+    cap = cv2.VideoCapture(str(source))
+    try:
+        ok, frame = cap.read() if cap.isOpened() else (False, None)
+        if not ok or frame is None:
+            raise ValueError(
+                f"cannot read {source} as an image or a video (no frame could be decoded)"
+            )
+        fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        fps = fps if 0.0 < fps < 1000.0 else 25.0
+        total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        if max_frames > 0:
+            total = min(total, max_frames) if total > 0 else max_frames
+        detector = build_detector(backend, options, conf, fps_hz=fps)
+        writer = None
+        written = None
+        if out is not None:
+            from signalsight.vision.video import VideoWriter
+
+            written = _out_dir(out) / f"{source.stem}_{backend}.mp4"
+            h, w = frame.shape[:2]
+            writer = VideoWriter(written, fps, w, h)
+        rows: list[dict[str, Any]] = []
+        k = 0
+        try:
+            while ok and frame is not None:
+                d = detector.detect(frame)
+                rows.extend(_rows(k, d))
+                if writer is not None:
+                    writer.write(annotate(frame, d))
+                k += 1
+                if on_frame is not None:
+                    on_frame(k, total)
+                if max_frames > 0 and k >= max_frames:
+                    break
+                ok, frame = cap.read()
+        finally:
+            if writer is not None:
+                writer.close()
+        return rows, k, written
+    finally:
+        cap.release()
+
+
+def _out_dir(out: Path) -> Path:
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out must be a folder, {out} is a file")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _summary(rows: list[dict[str, Any]], n_frames: int, title: str) -> Any:
+    from rich.table import Table
+
+    t = Table(title=title, title_justify="left")
+    if n_frames == 1:
+        for col in ("class", "score", "x1", "y1", "x2", "y2"):
+            t.add_column(col, justify="left" if col == "class" else "right")
+        for r in rows:
+            t.add_row(r["class_name"], f"{r['score']:.3f}", *(f"{v:.0f}" for v in r["xyxy"]))
+        return t
+    for col in ("class", "boxes", "frames with one", "mean score", "max score"):
+        t.add_column(col, justify="left" if col == "class" else "right")
+    for name in sorted({r["class_name"] for r in rows}):
+        mine = [r for r in rows if r["class_name"] == name]
+        scores = [r["score"] for r in mine]
+        t.add_row(
+            name,
+            str(len(mine)),
+            str(len({r["frame"] for r in mine})),
+            f"{sum(scores) / len(scores):.3f}",
+            f"{max(scores):.3f}",
+        )
+    return t
+
+
+def register(*, app: typer.Typer) -> None:
+    """Add ``signalsight detect``."""
+
+    @app.command("detect")
+    def detect_command(
+        source: Annotated[
+            Path, typer.Argument(help="A photo (PNG, JPG, ...) or a video (mp4, avi, ...).")
+        ],
+        backend: Annotated[
+            str,
+            typer.Option(
+                "--backend",
+                help="'bundled' (our small CNN, offline), 'darknet' or 'onnx' (your weights: "
+                "give --detector-option), 'bgsub' (background subtraction; videos only).",
+            ),
+        ] = "bundled",
+        detector_option: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--detector-option",
+                help="KEY=VALUE for the backend's config (repeatable), e.g. weights=yolov4-tiny."
+                "weights cfg=yolov4-tiny.cfg (darknet), model=yolov8n.onnx (onnx), "
+                "letterbox=false, class_agnostic_nms=false, nms_iou=0.5.",
+            ),
+        ] = None,
+        conf: Annotated[
+            float | None,
+            typer.Option("--conf", help="Confidence threshold (default: the backend's)."),
+        ] = None,
+        out: Annotated[
+            Path | None,
+            typer.Option(
+                "--out", help="Write the annotated copy here (<name>_<backend>.png/.jpg/.mp4)."
+            ),
+        ] = None,
+        max_frames: Annotated[
+            int, typer.Option("--max-frames", help="Video: stop after this many frames (0: all).")
+        ] = 0,
+        as_json: Annotated[
+            bool,
+            typer.Option(
+                "--json",
+                help='Print only {"source", "backend", "detections": [{"frame", "class_name", '
+                '"score", "xyxy"}]}.',
+            ),
+        ] = False,
+    ) -> None:
+        """The boxes, classes and scores a detector finds in a photo or each frame of a video.
+
+        Boxes are in the source's pixels (x1, y1, x2, y2); --out writes an annotated copy.
+
+        Example: signalsight detect street.jpg --conf 0.4 --out annotated/ --json
+        """
+        from rich.console import Console
+
+        from signalsight.cli import _progress, err
+
+        if max_frames < 0:
+            raise ValueError(f"--max-frames must be >= 0, got {max_frames}")
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's own lines: one error
+        bar = _progress()
+        task: Any = None
+
+        def on_frame(done: int, total: int) -> None:  # videos only, once a frame is in
+            nonlocal task
+            if task is None:
+                bar.start()
+                task = bar.add_task(f"detecting ({backend})", total=None)
+            bar.update(task, completed=done, total=total or None)
+
+        try:
+            rows, n_frames, written = detect_source(
+                source,
+                backend,
+                detector_option,
+                conf,
+                out=out,
+                max_frames=max_frames,
+                on_frame=on_frame,
+            )
+        finally:
+            if task is not None:
+                bar.stop()
+        if written is not None:
+            err.print(f"wrote {written}")
+        if as_json:
+            body = {"source": str(source), "backend": backend, "detections": rows}
+            sys.stdout.write(json.dumps(body, indent=2, allow_nan=False) + "\n")
+            return
+        frames = "1 frame" if n_frames == 1 else f"{n_frames} frames"
+        title = f"{backend} on {source.name}: {len(rows)} boxes in {frames}"
+        Console().print(_summary(rows, n_frames, title))
