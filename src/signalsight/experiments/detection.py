@@ -257,7 +257,11 @@ def evaluate_detect_command(
         str, typer.Option("--backend", help="bundled, bgsub, darknet or onnx.")
     ] = "bundled",
     conditions: Annotated[
-        str, typer.Option("--conditions", help="Comma-separated: day, dusk, night, rain, fog.")
+        str,
+        typer.Option(
+            "--conditions",
+            help="Comma-separated: day, dusk, night, rain, fog, hard (seeded camera faults).",
+        ),
     ] = ",".join(EVAL_CONDITIONS),
     seeds: Annotated[
         str, typer.Option("--seeds", help="Evaluation seeds (0-999), e.g. '0-1' or '0,5'.")
@@ -302,7 +306,9 @@ def evaluate_detect_command(
     from signalsight.provenance import provenance
     from signalsight.vision.detect.base import create_detector
 
-    conds = _split_names(conditions, ("day", "dusk", "night", "rain", "fog"), "--conditions")
+    conds = _split_names(
+        conditions, ("day", "dusk", "night", "rain", "fog", "hard"), "--conditions"
+    )
     seed_list = parse_seeds(seeds)
     from signalsight.vision.labels import check_split
 

@@ -18,7 +18,7 @@ from types import ModuleType
 import numpy as np
 
 from signalsight.sim.cameras import CameraRig, vehicle_poses
-from signalsight.vision.render import Condition, Renderer
+from signalsight.vision.render import Condition, Renderer, resolve_condition
 from signalsight.vision.sensor import CameraFrames
 
 __all__ = ["SumoCameraFeed"]
@@ -33,7 +33,8 @@ class SumoCameraFeed:
     Args:
         rig: the junction's cameras and road scene.
         sink: receives every :class:`CameraFrames` (the vision sensor's ``push``).
-        condition: lighting / weather.
+        condition: lighting / weather: a :class:`Condition` or a name (``random`` and ``hard``
+            resolved once with ``seed``, the same pick for every camera).
         fps: camera frame rate (the paper's 5 frames/s).
         seed: seeds vehicle colours, textures and sensor noise (camera ``i`` uses ``seed + i``).
         start_s: simulation time of the first frame (a SUMO net's begin time).
@@ -63,6 +64,8 @@ class SumoCameraFeed:
         self.fps = float(fps)
         self.seed = int(seed)
         self._sink = sink
+        if isinstance(condition, str):  # one pick for all cameras (``random``, ``hard``)
+            condition = resolve_condition(condition, self.seed)
         self._renderers = [
             Renderer(c, rig.scene, condition, seed=self.seed + i) for i, c in enumerate(rig.cameras)
         ]
@@ -98,7 +101,8 @@ class SumoCameraFeed:
             return
         started = time.perf_counter()
         poses = vehicle_poses(sumo, seed=self.seed, near_xy_m=self.rig.junction_xy_m)
-        images = tuple(r.render(poses).image for r in self._renderers)  # truth dropped here
+        # truth dropped here; a dropped frame (a camera fault) shows the camera's last picture
+        images = tuple(r.render(poses, t_s).image for r in self._renderers)
         self._frame += 1
         self._advance(t_s)
         self.render_s += time.perf_counter() - started
