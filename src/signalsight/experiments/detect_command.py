@@ -152,7 +152,8 @@ def detect_source(
 
     Returns the detections (one dict per box: ``frame``, ``class_name``, ``score``, ``xyxy``),
     the number of frames read and the annotated copy written into ``out`` (``None`` without
-    ``out``): ``<stem>_<backend>.png`` (``.jpg`` for a JPEG) or ``<stem>_<backend>.mp4``.
+    ``out``): ``<stem>_<backend>.png`` (``.jpg`` for a JPEG) or ``<stem>_<backend>.mp4``
+    (MPEG-4 part 2, OpenCV's ``mp4v``).
     ``max_frames`` > 0 stops a video after that many frames. ``on_frame(done, total)`` reports a
     video's progress after each frame (``total`` 0 when the video does not say).
     """
@@ -199,11 +200,11 @@ def detect_source(
         writer = None
         written = None
         if out is not None:
-            from signalsight.vision.video import VideoWriter
-
             written = _out_dir(out) / f"{source.stem}_{backend}.mp4"
             h, w = frame.shape[:2]
-            writer = VideoWriter(written, fps, w, h)
+            writer = cv2.VideoWriter(str(written), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
+            if not writer.isOpened():
+                raise OSError(f"cannot open a video writer for {written}")
         rows: list[dict[str, Any]] = []
         k = 0
         try:
@@ -220,7 +221,7 @@ def detect_source(
                 ok, frame = cap.read()
         finally:
             if writer is not None:
-                writer.close()
+                writer.release()
         return rows, k, written
     finally:
         cap.release()
