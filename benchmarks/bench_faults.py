@@ -8,7 +8,8 @@ The scene is bench_render.py's: 14 queued cars and 6 leaving, one camera. For ea
 typical strength of the ``hard`` condition) it times :meth:`Faults.apply` alone on copies of
 the same clean frame (moving time, so shake and exposure do their work every frame) and prints
 the median milliseconds per frame; then the same for the fault mixes of the first ``hard``
-seeds, H.264 timed apart.
+seeds, H.264 timed apart. Times are the thread's CPU time (``time.thread_time``), so other
+processes on a busy machine do not count; wall time on an idle core is the same.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def main() -> None:
     clean = base.render(poses)
     print(
         f"640x360 {args.condition}, {len(clean.objects)} visible vehicles, median ms/frame "
-        "(least: the cost without other load on the core):"
+        "of thread CPU time (least in brackets):"
     )
     for name, config in FAULTS.items():
         med, low = time_faults(config, camera, base, clean, args.frames, name == "h264")
@@ -97,9 +98,9 @@ def time_faults(
     times = []
     for k in range(n):
         frame = replace(clean, image=clean.image.copy())
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         faults.apply(frame, k / 5.0)
-        times.append(time.perf_counter() - t0)
+        times.append(time.thread_time() - t0)
     return statistics.median(times) * 1e3, min(times) * 1e3
 
 
