@@ -78,3 +78,77 @@ def test_pipeline_bad_input():
         pipe.process(frame_with_car(50), 1.0)
     with pytest.raises(ValueError, match="uint8"):
         pipe.process(np.zeros((10, 10, 3), np.float32), 2.0)
+
+
+class Recorder:
+    """An observer that keeps what it is shown."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, camera, frame, result):
+        self.calls.append((camera, frame, result))
+
+
+def test_camera_observers_see_every_result_in_order_with_running_totals():
+    first, second = Recorder(), Recorder()
+    order = []
+    ordered = [lambda c, f, r: order.append("a"), lambda c, f, r: order.append("b")]
+    counter = create_counter(LaneSectors("north", S1, S2), "paper")
+    pipe = CameraPipeline(
+        BrightBlobDetector(),
+        create_tracker("bytetrack", fps=5.0),
+        [counter],
+        name="north",
+        observers=[first, second, *ordered],
+    )
+    frames = [frame_with_car(y) for y in range(20, 155, 10)]
+    results = [pipe.process(f, k / 5.0) for k, f in enumerate(frames)]
+    assert [r for _, _, r in first.calls] == results == [r for _, _, r in second.calls]
+    assert {c for c, _, _ in first.calls} == {"north"}
+    assert all(f is g for (_, f, _), g in zip(first.calls, frames, strict=True))
+    assert order == ["a", "b"] * len(frames)
+    totals = [r.totals["north"] for r in results]
+    assert totals == sorted(totals) and totals[0] == 0 and totals[-1] == 1 == pipe.totals["north"]
+
+
+def test_a_pipeline_without_counters_only_tracks_and_observers_count():
+    seen = Recorder()
+    pipe = CameraPipeline(
+        BrightBlobDetector(), create_tracker("bytetrack", fps=5.0), [], name="n", observers=[seen]
+    )
+    counter = create_counter(LaneSectors("n", S1, S2), "paper")
+    for k, y in enumerate(range(20, 155, 10)):
+        result = pipe.process(frame_with_car(y), k / 5.0)
+        counter.update(result.detections, result.t_s)
+        assert result.crossings == () and dict(result.totals) == {}
+    assert counter.total == 1 and len(seen.calls) == 14
+
+
+def test_process_detections_reaches_the_observers_without_a_frame():
+    seen = Recorder()
+    pipe = CameraPipeline(
+        BrightBlobDetector(), create_tracker("bytetrack", fps=5.0), [], observers=[seen]
+    )
+    pipe.process_detections(sv.Detections.empty(), None, 0.0)
+    assert seen.calls[0][0] == "camera" and seen.calls[0][1] is None
+
+
+def test_junction_observers_run_once_every_camera_is_processed():
+    det = BrightBlobDetector()
+    cams = {"north": camera(det, "north"), "south": camera(det, "south")}
+    seen = []
+
+    def observer(name, frame, result):
+        # every camera's tracker has already seen this time step
+        seen.append((name, result.t_s, {n: p._t_prev for n, p in cams.items()}))
+
+    junction = JunctionPipeline(cams, observers=[observer])
+    junction.process({"north": frame_with_car(30), "south": frame_with_car(60)}, 0.0)
+    junction.process({"north": frame_with_car(40), "south": frame_with_car(70)}, 0.2)
+    assert seen == [
+        ("north", 0.0, {"north": 0.0, "south": 0.0}),
+        ("south", 0.0, {"north": 0.0, "south": 0.0}),
+        ("north", 0.2, {"north": 0.2, "south": 0.2}),
+        ("south", 0.2, {"north": 0.2, "south": 0.2}),
+    ]

@@ -3,12 +3,19 @@
 :class:`CameraPipeline` runs one camera; :class:`JunctionPipeline` runs the junction's cameras
 with one batched detector call per time step (``detector.detect_batch``). Pixels only: nothing
 here imports SUMO or reads ground truth, so the same pipeline runs on rendered frames, a video
-file or a live stream.
+file or a live stream. It is the only detect -> track -> count path: the closed loop, ``signalsight
+count`` and ``evaluate count`` all run it.
+
+What else a run does with each frame hangs on the pipeline as an **observer**
+(:data:`PipelineObserver`: ``observer(camera, frame, result)``, called after the frame is tracked
+and counted): the annotated video (:class:`~signalsight.vision.video.AnnotatedVideo`), the MOT
+export and the extra counter variants of the evaluation. Observers see the result; they cannot
+change it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,7 +25,7 @@ from signalsight.vision.count import Crossing, LaneCounter, LineZoneCounter
 from signalsight.vision.detect.base import Detector, check_frame
 from signalsight.vision.track import Tracker
 
-__all__ = ["CameraPipeline", "FrameResult", "JunctionPipeline"]
+__all__ = ["CameraPipeline", "FrameResult", "JunctionPipeline", "PipelineObserver"]
 
 Counter = LaneCounter | LineZoneCounter
 
@@ -31,11 +38,13 @@ class FrameResult:
         t_s: the frame's time.
         detections: the tracked detections (``tracker_id`` set, ``-1`` for unconfirmed tracks).
         crossings: vehicles counted in this frame, over all of the camera's lanes.
+        totals: vehicles counted per lane since the last reset, this frame included.
     """
 
     t_s: float
     detections: sv.Detections
     crossings: tuple[Crossing, ...] = field(default_factory=tuple)
+    totals: Mapping[str, int] = field(default_factory=dict)
 
     def counts(self) -> dict[str, int]:
         out: dict[str, int] = {}
@@ -44,14 +53,22 @@ class FrameResult:
         return out
 
 
+PipelineObserver = Callable[[str, np.ndarray | None, FrameResult], None]
+"""``observer(camera name, frame or None, result)``, after each frame is tracked and counted."""
+
+
 class CameraPipeline:
     """One camera: ``process(frame, t_s) -> FrameResult``; ``reset()`` starts over.
 
     Args:
-        detector: any backend of :mod:`signalsight.vision.detect`.
+        detector: any backend of :mod:`signalsight.vision.detect`, or any object with the
+            :class:`~signalsight.vision.detect.base.Detector` methods (evaluation feeds the
+            renderer's boxes through one).
         tracker: this camera's tracker (not shared with other cameras).
-        counters: the lane counters of this camera's image (distinct lane names).
+        counters: the lane counters of this camera's image (distinct lane names; none: the
+            pipeline only detects and tracks).
         name: the camera's name.
+        observers: called with each frame's result, in order.
     """
 
     def __init__(
@@ -61,6 +78,7 @@ class CameraPipeline:
         counters: Sequence[Counter],
         *,
         name: str = "camera",
+        observers: Sequence[PipelineObserver] = (),
     ) -> None:
         names = [c.name for c in counters]
         if len(set(names)) != len(names):
@@ -69,6 +87,7 @@ class CameraPipeline:
         self.tracker = tracker
         self.counters = tuple(counters)
         self.name = name
+        self.observers = tuple(observers)
         self._t_prev: float | None = None
 
     @property
@@ -92,7 +111,10 @@ class CameraPipeline:
         crossings: list[Crossing] = []
         for counter in self.counters:
             crossings.extend(counter.update(tracked, t_s))
-        return FrameResult(t_s, tracked, tuple(crossings))
+        result = FrameResult(t_s, tracked, tuple(crossings), self.totals)
+        for observer in self.observers:
+            observer(self.name, frame, result)
+        return result
 
     def _check_time(self, t_s: float) -> None:
         if self._t_prev is not None and not t_s > self._t_prev:
@@ -117,9 +139,17 @@ class JunctionPipeline:
     Args:
         cameras: camera name -> :class:`CameraPipeline`; all must hold the same detector object
             (its ``detect_batch`` runs the cameras' frames in one call).
+        observers: called with each camera's result (camera by camera, in the order of
+            ``cameras``) once every camera's frame of the time step is processed; besides the
+            cameras' own observers.
     """
 
-    def __init__(self, cameras: Mapping[str, CameraPipeline]) -> None:
+    def __init__(
+        self,
+        cameras: Mapping[str, CameraPipeline],
+        *,
+        observers: Sequence[PipelineObserver] = (),
+    ) -> None:
         if not cameras:
             raise ValueError("a junction pipeline needs at least one camera, got none")
         detectors = {id(p.detector) for p in cameras.values()}
@@ -129,6 +159,7 @@ class JunctionPipeline:
             )
         self.cameras = dict(cameras)
         self.detector = next(iter(self.cameras.values())).detector
+        self.observers = tuple(observers)
 
     def process(self, frames: Mapping[str, np.ndarray], t_s: float) -> dict[str, FrameResult]:
         """One frame per camera (same keys as ``cameras``) taken at ``t_s``.
@@ -150,10 +181,14 @@ class JunctionPipeline:
                 f"detector {getattr(self.detector, 'name', '?')!r} returned {len(batch)} results "
                 f"for {len(images)} frames"
             )
-        return {
+        results = {
             n: self.cameras[n].process_detections(d, img, t_s)
             for n, img, d in zip(names, images, batch, strict=True)
         }
+        for observer in self.observers:
+            for n, img in zip(names, images, strict=True):
+                observer(n, img, results[n])
+        return results
 
     @property
     def totals(self) -> dict[str, int]:
