@@ -12,12 +12,12 @@ DURATION_S = 60.0
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
     """A rendered 60 s clip of the north camera at 5 fps, its lane's sectors and true crossings."""
-    from signalsight.experiments.render import VideoWriter
     from signalsight.sim.cameras import CameraRecorder, build_camera_rig, vehicle_poses
     from signalsight.sim.network import JUNCTION_ID, build_two_ring_network
     from signalsight.sim.runner import RunConfig, run_ring
     from signalsight.sim.scenario import RingScenario
     from signalsight.vision.count import sectors_for_lane
+    from signalsight.vision.video import VideoWriter
 
     folder = tmp_path_factory.mktemp("clip")
     net = build_two_ring_network(folder)
@@ -188,7 +188,7 @@ def test_lanes_file(tmp_path):
 
 
 def test_score_lane_separates_over_and_under_counts():
-    from signalsight.experiments.counting import score_lane
+    from signalsight.experiments.count_scoring import score_lane
     from signalsight.vision.count import Crossing
 
     truth = [20.0, 22.0, 40.0, 42.0]
@@ -206,7 +206,7 @@ def test_score_lane_separates_over_and_under_counts():
 def test_noisy_truth_is_seeded_and_noisy():
     import numpy as np
 
-    from signalsight.experiments.counting import noisy_truth_detections
+    from signalsight.experiments.count_scoring import noisy_truth_detections
     from signalsight.vision.render import ObjectTruth
 
     objs = [

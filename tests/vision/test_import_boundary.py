@@ -104,7 +104,7 @@ def test_vision_imports_without_sumo_installed():
         "for name in ('libsumo', 'sumolib', 'traci'):\n"
         "    sys.modules[name] = None\n"
         "import signalsight.vision.pipeline, signalsight.vision.render, signalsight.vision.count\n"
-        "import signalsight.vision.track, signalsight.vision.detect\n"
+        "import signalsight.vision.track, signalsight.vision.detect, signalsight.vision.video\n"
         "import signalsight.vision.sensor, signalsight.vision.labels\n"
         "leaked = sorted(m for m in sys.modules if m.startswith(('signalsight.sim', "
         "'signalsight.experiments')))\n"

@@ -7,9 +7,8 @@ Writes, per camera, ``<camera>.mp4`` (H.264 through PyAV when installed, else Op
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import cv2
 import numpy as np
@@ -19,55 +18,12 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from signalsight.vision.camera import Camera, CameraIntrinsics
 from signalsight.vision.render import CONDITION_NAMES, RenderedFrame, resolve_condition
+from signalsight.vision.video import VideoWriter
 
-__all__ = ["VideoWriter", "contact_sheet", "render_command"]
+__all__ = ["contact_sheet", "render_command"]
 
-log = logging.getLogger(__name__)
 CAMERA_CHOICES = ("north", "south", "east", "west", "all")
 SHEET_COLUMNS = 4
-
-
-class VideoWriter:
-    """An mp4 writer for BGR frames: PyAV (H.264, plays in browsers) or OpenCV (MPEG-4 part 2)."""
-
-    def __init__(self, path: Path, fps: float, width: int, height: int) -> None:
-        self.path = Path(path)
-        self._av: Any = None
-        try:
-            from fractions import Fraction
-
-            import av
-
-            self._container = av.open(str(self.path), mode="w")
-            rate = Fraction(fps).limit_denominator(1000)
-            self._stream = self._container.add_stream("libx264", rate=rate)
-            self._stream.width, self._stream.height = width, height
-            self._stream.pix_fmt = "yuv420p"
-            self._stream.options = {"crf": "23", "preset": "veryfast"}
-            self._av = av
-        except Exception as exc:  # no PyAV, or no libx264 in its FFmpeg
-            log.info("PyAV H.264 unavailable (%s); using OpenCV mp4v", exc)
-            self._cv = cv2.VideoWriter(
-                str(self.path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (width, height)
-            )
-            if not self._cv.isOpened():
-                raise RuntimeError(f"cannot open a video writer for {self.path}") from exc
-
-    def write(self, frame_bgr: np.ndarray) -> None:
-        if self._av is not None:
-            vf = self._av.VideoFrame.from_ndarray(frame_bgr, format="bgr24")
-            for packet in self._stream.encode(vf):
-                self._container.mux(packet)
-        else:
-            self._cv.write(frame_bgr)
-
-    def close(self) -> None:
-        if self._av is not None:
-            for packet in self._stream.encode():
-                self._container.mux(packet)
-            self._container.close()
-        else:
-            self._cv.release()
 
 
 def contact_sheet(

@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from signalsight.sim.camera_feed import SumoCameraFeed
 from signalsight.sim.cameras import CameraRig, build_camera_rig
@@ -21,9 +20,8 @@ from signalsight.vision.approach import lane_ruler
 from signalsight.vision.camera import CameraIntrinsics, LaneGeometry
 from signalsight.vision.count import create_counter, lane_strip_px, sectors_for_lane
 from signalsight.vision.detect.base import create_detector
-from signalsight.vision.pipeline import CameraPipeline, FrameResult, JunctionPipeline
+from signalsight.vision.pipeline import CameraPipeline, JunctionPipeline
 from signalsight.vision.sensor import (
-    CameraFrames,
     MissingDetector,
     TimedDetector,
     ViewZone,
@@ -31,8 +29,9 @@ from signalsight.vision.sensor import (
     VisionSensor,
 )
 from signalsight.vision.track import create_tracker
+from signalsight.vision.video import AnnotatedVideo
 
-__all__ = ["AnnotatedVideos", "VisionLoop", "build_vision", "counting_accuracy", "loop_zones"]
+__all__ = ["VisionLoop", "build_vision", "counting_accuracy", "loop_zones"]
 
 
 @dataclass
@@ -43,7 +42,7 @@ class VisionLoop:
     rig: CameraRig
     sensor: VisionSensor
     feed: SumoCameraFeed
-    videos: AnnotatedVideos | None = None
+    videos: AnnotatedVideo | None = None
 
     def close(self) -> None:
         if self.videos is not None:
@@ -57,48 +56,6 @@ class VisionLoop:
             "detect_s": round(t.detect_s, 3),
             "track_count_s": round(t.track_count_s, 3),
         }
-
-
-class AnnotatedVideos:
-    """Observer of the vision sensor: one annotated mp4 per camera (boxes, ids, sectors, counts).
-
-    Args:
-        pipeline: the junction pipeline (for each camera's sectors and running counts).
-        out_dir: where ``<prefix><camera>.mp4`` go.
-        fps: the camera frame rate.
-    """
-
-    def __init__(
-        self, pipeline: JunctionPipeline, out_dir: Path, fps: float, *, prefix: str = ""
-    ) -> None:
-        self.pipeline = pipeline
-        self.out_dir = Path(out_dir)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.fps = fps
-        self.prefix = prefix
-        self._writers: dict[str, Any] = {}
-        self.paths: list[Path] = []
-
-    def __call__(self, frames: CameraFrames, results: Mapping[str, FrameResult]) -> None:
-        from signalsight.experiments.counting import annotate_frame
-        from signalsight.experiments.render import VideoWriter
-
-        for name, image in zip(frames.names, frames.images, strict=True):
-            camera = self.pipeline.cameras[name]
-            writer = self._writers.get(name)
-            if writer is None:
-                path = self.out_dir / f"{self.prefix}{name}.mp4"
-                writer = self._writers[name] = VideoWriter(
-                    path, self.fps, image.shape[1], image.shape[0]
-                )
-                self.paths.append(path)
-            sectors = [c.sectors for c in camera.counters]
-            writer.write(annotate_frame(image, results[name].detections, sectors, camera.totals))
-
-    def close(self) -> None:
-        for writer in self._writers.values():
-            writer.close()
-        self._writers.clear()
 
 
 def build_vision(
@@ -169,13 +126,15 @@ def build_vision(
         zone = _exit_zone(rig, lane_id, shape)
         if zone is not None:
             zones.append(zone)
-    pipeline = JunctionPipeline(cameras)
     videos = None
-    if video_dir is not None:
-        videos = AnnotatedVideos(pipeline, Path(video_dir), config.fps, prefix=video_prefix)
-    sensor = VisionSensor(
-        pipeline, counter_lanes, zones=zones, on_frame=videos, latency_s=config.latency_s
-    )
+    if video_dir is not None:  # one annotated mp4 per camera: boxes, ids, sectors, counts
+        videos = AnnotatedVideo(
+            {name: Path(video_dir) / f"{video_prefix}{name}.mp4" for name in cameras},
+            config.fps,
+            {name: [c.sectors for c in p.counters] for name, p in cameras.items()},
+        )
+    pipeline = JunctionPipeline(cameras, observers=[videos] if videos is not None else [])
+    sensor = VisionSensor(pipeline, counter_lanes, zones=zones, latency_s=config.latency_s)
     feed = SumoCameraFeed(
         rig,
         sensor.push,
