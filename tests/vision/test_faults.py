@@ -325,3 +325,21 @@ def test_hard_renders_reproducibly_by_name_and_by_condition():
     for _ in range(4):
         fa, fb = a.render(POSES), b.render(POSES)
         assert np.array_equal(fa.image, fb.image) and fa.objects == fb.objects
+
+
+def test_wet_road_with_a_vehicle_at_the_top_edge():
+    # a box starting at row 0 once made the mirror slice negative (and OpenCV raise)
+    from signalsight.vision.camera import CameraIntrinsics, place_camera
+    from signalsight.vision.faults import FaultConfig, Faults
+    from signalsight.vision.render import ObjectTruth, RenderedFrame, cross_junction
+
+    _, incoming = cross_junction()
+    cam = place_camera(incoming[0], CameraIntrinsics(640, 360))
+    faults = Faults(FaultConfig(wet=0.8), cam, seed=0)
+    img = np.full((360, 640, 3), 90, np.uint8)
+    objects = (
+        ObjectTruth("a", (100, 0, 160, 10), (100, 0, 160, 10), 1.0, 600, 50.0),
+        ObjectTruth("b", (200, 2, 260, 40), (200, 2, 260, 40), 1.0, 600, 50.0),
+    )
+    out = faults.apply(RenderedFrame(img, objects), 0.0)
+    assert out.image.shape == (360, 640, 3)

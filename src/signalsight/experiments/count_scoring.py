@@ -299,7 +299,7 @@ class CountingConfig:
 
     def __post_init__(self) -> None:
         from signalsight.vision.labels import check_split
-        from signalsight.vision.render import CONDITIONS
+        from signalsight.vision.render import CONDITION_NAMES
 
         if not self.fps:
             raise ValueError("expected at least one frame rate, got none")
@@ -317,8 +317,10 @@ class CountingConfig:
         if base > 10.0 + 1e-9:
             raise ValueError(f"fps above 10 frames/s needs SUMO steps < 0.1 s, got {base:g}")
         for c in self.conditions:
-            if c not in CONDITIONS:
-                raise ValueError(f"condition must be one of {', '.join(CONDITIONS)}, got {c!r}")
+            if c not in CONDITION_NAMES:
+                raise ValueError(
+                    f"condition must be one of {', '.join(CONDITION_NAMES)}, got {c!r}"
+                )
         for t in self.trackers:
             if t not in TRACKER_NAMES:
                 raise ValueError(f"tracker must be one of {', '.join(TRACKER_NAMES)}, got {t!r}")

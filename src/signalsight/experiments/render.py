@@ -67,7 +67,7 @@ def render_command(
     duration: Annotated[float, typer.Option("--duration", help="Simulated seconds.")] = 60.0,
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("render"),
     condition: Annotated[
-        str, typer.Option("--condition", help="day, dusk, night, rain, fog or random.")
+        str, typer.Option("--condition", help="day, dusk, night, rain, fog, random or hard.")
     ] = "day",
     seed: Annotated[int, typer.Option("--seed", help="SUMO seed, colours, noise.")] = 0,
     fps: Annotated[float, typer.Option("--fps", help="Camera frames per second.")] = 5.0,

@@ -58,7 +58,14 @@ __all__ = [
 INPUT_HW = (192, 320)  # model input (height, width)
 STRIDE = 4
 CROP_WIDTH_PX = 192  # training sees random 192-px-wide strips of the 320-px input
-CONDITION_WEIGHTS = {"day": 0.3, "dusk": 0.18, "night": 0.2, "rain": 0.2, "fog": 0.12}
+CONDITION_WEIGHTS = {
+    "day": 0.26,
+    "dusk": 0.13,
+    "night": 0.16,
+    "rain": 0.15,
+    "fog": 0.1,
+    "hard": 0.2,  # a seeded light/weather with 2-4 camera faults (vision.faults)
+}
 RENDER_SIZES = (((640, 360), 0.5), ((320, 180), 0.3), ((320, 192), 0.2))
 
 

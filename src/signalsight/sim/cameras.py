@@ -49,6 +49,7 @@ from signalsight.vision.render import (
     VehiclePose,
     seeded_color_rgb,
 )
+from signalsight.vision.vehicles import kind_for_vclass
 
 __all__ = [
     "CameraRecorder",
@@ -75,8 +76,11 @@ def vehicle_poses(
 ) -> list[VehiclePose]:
     """Every vehicle's pose from libsumo (optionally only those within ``radius_m`` of a point).
 
-    SUMO's default width and height (1.8 m x 1.5 m for passenger cars) are replaced by the
-    paper's car (Giulia: 1.87 m x 1.45 m); SUMO's default colour (yellow) by a seeded colour per id.
+    Each vehicle's kind (car, van, truck, bus, motorbike) comes from its SUMO vehicle class
+    (:func:`~signalsight.vision.vehicles.kind_for_vclass`). A car's SUMO default width and height
+    (1.8 m x 1.5 m) are replaced by the paper's car (Giulia: 1.87 m x 1.45 m); other kinds keep
+    SUMO's. SUMO's default colour (yellow) becomes a seeded colour per id (buses and trucks
+    included; a truck's cargo box is drawn light grey).
     """
     poses = []
     veh = sumo.vehicle
@@ -86,6 +90,12 @@ def vehicle_poses(
             continue
         colour = tuple(veh.getColor(vid))
         rgb = seeded_color_rgb(vid, seed) if colour == SUMO_DEFAULT_COLOR else colour[:3]
+        kind = kind_for_vclass(veh.getVehicleClass(vid), veh.getTypeID(vid))
+        w, h = (
+            (width_m, height_m)
+            if kind == "car"
+            else (float(veh.getWidth(vid)), float(veh.getHeight(vid)))
+        )
         poses.append(
             VehiclePose(
                 vid,
@@ -93,9 +103,10 @@ def vehicle_poses(
                 float(y),
                 float(veh.getAngle(vid)),
                 float(veh.getLength(vid)),
-                width_m,
-                height_m,
+                w,
+                h,
                 (int(rgb[0]), int(rgb[1]), int(rgb[2])),
+                kind,
             )
         )
     return poses
@@ -340,7 +351,9 @@ class CameraRecorder:
             return
         self._frame += 1
         for i, (camera, renderer) in enumerate(zip(self.rig.cameras, self.renderers, strict=True)):
-            frame = renderer.render(poses)
+            frame = renderer.render(poses, t_s)
+            if frame.dropped:  # a camera fault lost it; its crossings wait for the next frame
+                continue
             truth = FrameTruth(self._frame, t_s, frame.objects, tuple(self._pending[i]))
             self._pending[i] = []
             self.logs[camera.name].add(truth)

@@ -40,7 +40,7 @@ from signalsight.vision.camera import (
 )
 from signalsight.vision.labels import LabelledFrame, check_split
 from signalsight.vision.render import (
-    CONDITIONS,
+    CONDITION_NAMES,
     Condition,
     Renderer,
     VehiclePose,
@@ -55,6 +55,8 @@ __all__ = [
     "labelled_frames",
     "scene_spec",
 ]
+
+VEHICLE_MIX = "urban"  # the scenes' vehicle classes (sim.scenario.VEHICLE_MIXES)
 
 CAMERA_NAMES = ("north", "south", "east", "west")
 VEHICLES_PER_RING = (20, 90)  # inclusive range of the seeded amounts
@@ -187,9 +189,9 @@ def labelled_frames(
         ValueError: a seed outside the split, an unknown condition or camera, bad sizes.
     """
     check_split(seed, split)
-    if condition != "random" and condition not in CONDITIONS:
+    if condition not in CONDITION_NAMES:
         raise ValueError(
-            f"condition must be one of {', '.join((*CONDITIONS, 'random'))}, got {condition!r}"
+            f"condition must be one of {', '.join(CONDITION_NAMES)}, got {condition!r}"
         )
     if isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1:
         raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
@@ -259,7 +261,13 @@ def _frames(
     run_ring(
         RingScenario(spec.left, spec.right),
         network,
-        RunConfig(controller="fixed", duration_s=duration, step_s=STEP_S, seed=seed),
+        RunConfig(
+            controller="fixed",
+            duration_s=duration,
+            step_s=STEP_S,
+            seed=seed,
+            vehicle_mix=VEHICLE_MIX,
+        ),
         on_step=on_step,
     )
     renderers = [
@@ -268,7 +276,9 @@ def _frames(
     ]
     for index, (t_s, poses) in enumerate(snapshots):
         for cam, renderer in zip(rig, renderers, strict=True):
-            frame = renderer.render(poses)
+            frame = renderer.render(poses, t_s)
+            if frame.dropped:  # a camera fault lost it: no frame, no labels
+                continue
             yield LabelledFrame(
                 image=frame.image,
                 objects=frame.objects,

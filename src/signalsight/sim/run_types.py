@@ -9,7 +9,7 @@ from typing import Any
 from signalsight.control.timing import TimingRules
 from signalsight.sim.controllers import get_controller
 from signalsight.sim.metrics import RunMetrics
-from signalsight.sim.scenario import DRIVERS
+from signalsight.sim.scenario import DRIVERS, VEHICLE_MIXES
 from signalsight.sim.trips import TripMetrics
 from signalsight.traffic.webster import flow_ratio
 from signalsight.vision.sensor import VisionConfig
@@ -47,6 +47,8 @@ class RunConfig:
         event_log: a JSON-lines file to append the run's events to (plans, counts, faults,
             guard refusals); ``None`` for none.
         drivers: the rings' drivers: ``paper`` (identical) or ``sumo`` (SUMO's random ones).
+        vehicle_mix: the rings' vehicle classes (:data:`~signalsight.sim.scenario.VEHICLE_MIXES`):
+            ``cars`` (the paper's) or ``urban`` (vans, trucks, buses and motorbikes too).
         controller_options: the controller's own options as pairs (``max_gap_s`` ...).
         min_amber_s: a net's shortest amber (a program's shorter one is lengthened).
         min_all_red_s: a net's shortest all-red.
@@ -66,6 +68,7 @@ class RunConfig:
     event_log: str | None = None
     video_dir: str | None = None
     drivers: str = "paper"
+    vehicle_mix: str = "cars"
     controller_options: tuple[tuple[str, object], ...] = ()
     min_amber_s: float = 3.0
     min_all_red_s: float = 0.0
@@ -83,6 +86,10 @@ class RunConfig:
             raise ValueError(f"duration must be > 0 s, got {self.duration_s}")
         if not 0 < self.step_s <= 1.0:
             raise ValueError(f"step must be in (0, 1] s, got {self.step_s}")
+        if self.vehicle_mix not in VEHICLE_MIXES:
+            raise ValueError(
+                f"vehicle mix must be one of {', '.join(VEHICLE_MIXES)}, got {self.vehicle_mix!r}"
+            )
         if self.drivers not in DRIVERS:
             raise ValueError(f"--drivers must be one of {', '.join(DRIVERS)}, got {self.drivers!r}")
         if not (math.isfinite(self.min_amber_s) and self.min_amber_s > 0):

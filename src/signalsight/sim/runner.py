@@ -144,6 +144,7 @@ def run(
             rules=config.rules,
             fixed_greens_s=config.fixed_greens_s,
             drivers=config.drivers,
+            vehicle_mix=config.vehicle_mix,
         )
     else:
         prepared = prepare_net(

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import random
+import zlib
 from bisect import bisect_right
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,10 +28,13 @@ __all__ = [
     "DRIVERS",
     "VEHICLE_LENGTH_M",
     "VEHICLE_MIN_GAP_M",
+    "VEHICLE_MIXES",
     "RingScenario",
     "VehiclePlacement",
     "max_vehicles_per_lane",
+    "mix_types_xml",
     "split_even",
+    "vehicle_type_for",
     "vtype_xml",
 ]
 
@@ -61,6 +65,63 @@ def vtype_xml(drivers: str = "paper") -> str:
 
 
 VTYPE_XML = vtype_xml("paper")
+
+# Vehicle mixes: kind -> share. "cars" is the paper's (every vehicle a Giulia); "urban" a
+# city-street mix for the cameras (detection and counting data): 82 % cars, 8 % vans, 4 % trucks,
+# 3 % buses, 3 % motorbikes (shares of vehicles, roughly a European urban count).
+VEHICLE_MIXES: dict[str, dict[str, float]] = {
+    "cars": {"car": 1.0},
+    "urban": {"car": 0.82, "van": 0.08, "truck": 0.04, "bus": 0.03, "motorbike": 0.03},
+}
+# SUMO vTypes of the other kinds (SUMO's vehicle classes, so ``kind_for_vclass`` maps them back)
+_KIND_VTYPES = {
+    "van": 'vClass="delivery" length="5.3" width="2.0" height="2.45" accel="2.0" decel="4.5"',
+    "truck": 'vClass="truck" length="8.5" width="2.5" height="3.4" accel="1.3" decel="4.0"',
+    "bus": 'vClass="bus" length="12.0" width="2.55" height="3.1" accel="1.2" decel="4.0"',
+    "motorbike": (
+        'vClass="motorcycle" length="2.1" width="0.8" height="1.45" accel="3.5" decel="6.0"'
+    ),
+}
+
+
+def mix_types_xml(mix: str, drivers: str = "paper") -> list[str]:
+    """The vTypes of a vehicle mix (the car type first).
+
+    >>> [t.split('"')[1] for t in mix_types_xml("urban")]
+    ['giulia', 'van', 'truck', 'bus', 'motorbike']
+    """
+    if mix not in VEHICLE_MIXES:
+        raise ValueError(f"vehicle mix must be one of {', '.join(VEHICLE_MIXES)}, got {mix!r}")
+    sigma, dev = DRIVERS[drivers]
+    out = [vtype_xml(drivers)]
+    for kind in VEHICLE_MIXES[mix]:
+        if kind != "car":
+            out.append(
+                f'<vType id="{kind}" {_KIND_VTYPES[kind]} minGap="{VEHICLE_MIN_GAP_M}" '
+                f'carFollowModel="Krauss" sigma="{sigma:g}" tau="1.0" speedDev="{dev:g}" '
+                'maxSpeed="50"/>'
+            )
+    return out
+
+
+def vehicle_type_for(vehicle_id: str, mix: str, seed: int = 0) -> str:
+    """The vType id a vehicle gets in ``mix``: a seeded, per-id draw (the same in every process).
+
+    >>> vehicle_type_for("v1", "cars")
+    'giulia'
+    >>> {vehicle_type_for(f"v{i}", "urban") for i in range(400)} >= {"giulia", "bus"}
+    True
+    """
+    shares = VEHICLE_MIXES[mix]
+    if len(shares) == 1:
+        return VEHICLE_TYPE_ID
+    u = (zlib.crc32(f"{seed}:{vehicle_id}".encode()) % 1_000_003) / 1_000_003
+    acc = 0.0
+    for kind, share in shares.items():
+        acc += share
+        if u < acc:
+            return VEHICLE_TYPE_ID if kind == "car" else kind
+    return VEHICLE_TYPE_ID
 
 
 def split_even(n: int) -> tuple[int, int]:
@@ -181,12 +242,22 @@ def place_vehicles(
     return placements
 
 
-def write_routes(placements: list[VehiclePlacement], path: Path, drivers: str = "paper") -> Path:
-    """Write the vehicle type and the vehicles (each with its own looping route) as SUMO XML."""
-    lines = ["<routes>", f"  {vtype_xml(drivers)}"]
+def write_routes(
+    placements: list[VehiclePlacement],
+    path: Path,
+    drivers: str = "paper",
+    *,
+    mix: str = "cars",
+    seed: int = 0,
+) -> Path:
+    """Write the vehicle types and the vehicles (each with its own looping route) as SUMO XML.
+
+    ``mix`` (:data:`VEHICLE_MIXES`) picks each vehicle's type by a seeded draw per id."""
+    lines = ["<routes>", *(f"  {t}" for t in mix_types_xml(mix, drivers))]
     for p in sorted(placements, key=lambda p: p.vehicle_id):
+        vtype = vehicle_type_for(p.vehicle_id, mix, seed)
         lines.append(
-            f'  <vehicle id="{p.vehicle_id}" type="{VEHICLE_TYPE_ID}" depart="0" '
+            f'  <vehicle id="{p.vehicle_id}" type="{vtype}" depart="0" '
             f'departPos="{p.pos_m:.3f}" departSpeed="max" departLane="0">'
         )
         lines.append(f'    <route edges="{" ".join(p.route)}"/>')

@@ -148,12 +148,19 @@ def prepare_ring(
     rules: TimingRules,
     fixed_greens_s: tuple[float, ...] | None,
     drivers: str = "paper",
+    vehicle_mix: str = "cars",
 ) -> Prepared:
     """The rings: our route file, the junction with the paper's clearances."""
     greens = fixed_greens_s or design_greens_s(scenario, network, qmax_veh_h, rules)
     laps = laps_needed(duration_s, min(network.loop_lengths_m), SPEED_LIMIT_MS)
     placements = place_vehicles(scenario, network.loops, laps=laps, seed=seed)
-    routes = write_ring_routes(placements, workdir / f"vehicles-{os.getpid()}.rou.xml", drivers)
+    routes = write_ring_routes(
+        placements,
+        workdir / f"vehicles-{os.getpid()}.rou.xml",
+        drivers,
+        mix=vehicle_mix,
+        seed=seed,
+    )
     junction = read_junction(network.net_file, JUNCTION_ID).with_clearances(
         rules.amber_s, rules.all_red_s
     )

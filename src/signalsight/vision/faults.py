@@ -478,7 +478,9 @@ class Faults:
             if bh < 3 or x2 - x1 < 2 or y2 >= h:
                 continue
             # the mirror image of the vehicle's lower part (seen from above it is shorter)
-            rh = max(2, int(bh * 0.7))
+            rh = min(max(2, int(bh * 0.7)), y2 // 2)  # near the top edge: what is above it
+            if rh < 2:
+                continue
             spans.append((x1, y2, x2, rh, min(h, y2 + rh), min(h, y2 + 2 * rh)))
         if not spans:
             return

@@ -43,8 +43,8 @@ __all__ = [
 TRAIN_SEEDS = range(1000, 1_000_000)
 EVAL_SEEDS = range(0, 1000)
 SPLITS = {"train": TRAIN_SEEDS, "eval": EVAL_SEEDS}
-CONDITIONS_TRAIN = ("day", "dusk", "night", "rain", "fog")
-CONDITIONS_EVAL = ("day", "dusk", "night", "rain", "fog")
+CONDITIONS_TRAIN = ("day", "dusk", "night", "rain", "fog", "hard")
+CONDITIONS_EVAL = ("day", "dusk", "night", "rain", "fog", "hard")
 MIN_VISIBILITY = 0.5
 MIN_HEIGHT_FRACTION = 1.0 / 45.0  # of the frame height: 8 px at 360 rows
 

@@ -25,12 +25,22 @@ from __future__ import annotations
 import math
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 
 from signalsight.vision.camera import Camera, LaneGeometry, project_points
+from signalsight.vision.faults import FaultConfig, Faults, hard_faults
+from signalsight.vision.vehicles import (
+    BODY,
+    HEAD,
+    MATERIALS,
+    TAIL,
+    VEHICLE_KINDS,
+    Mesh,
+    mesh_for,
+)
 
 __all__ = [
     "CONDITIONS",
@@ -70,6 +80,8 @@ class VehiclePose:
         width_m: body width (> 0).
         height_m: height (> 0).
         color_rgb: body colour, 0-255 each.
+        kind: ``car``, ``van``, ``truck``, ``bus`` or ``motorbike`` (the mesh drawn; see
+            :mod:`signalsight.vision.vehicles`).
     """
 
     vehicle_id: str
@@ -80,8 +92,14 @@ class VehiclePose:
     width_m: float = DEFAULT_WIDTH_M
     height_m: float = DEFAULT_HEIGHT_M
     color_rgb: tuple[int, int, int] = (200, 200, 200)
+    kind: str = "car"
 
     def __post_init__(self) -> None:
+        if self.kind not in VEHICLE_KINDS:
+            raise ValueError(
+                f"vehicle {self.vehicle_id!r}: kind must be one of {', '.join(VEHICLE_KINDS)}, "
+                f"got {self.kind!r}"
+            )
         for name in ("x_m", "y_m", "heading_deg"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(
@@ -258,6 +276,8 @@ class Condition:
         rain: rain streaks and a darker, wet road.
         shadows: vehicles cast a ground shadow.
         noise_sigma: sensor noise standard deviation in grey levels.
+        faults: the camera's faults (:class:`~signalsight.vision.faults.FaultConfig`, all off by
+            default; the ``hard`` condition turns some on).
     """
 
     name: str
@@ -274,6 +294,7 @@ class Condition:
     rain: bool = False
     shadows: bool = True
     noise_sigma: float = 2.5
+    faults: FaultConfig = field(default_factory=FaultConfig)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.visibility_m) and self.visibility_m > 0):
@@ -341,7 +362,8 @@ CONDITIONS: dict[str, Condition] = {
         noise_sigma=3.0,
     ),
 }
-CONDITION_NAMES = (*CONDITIONS, "random")
+CONDITION_NAMES = (*CONDITIONS, "random", "hard")
+"""Every name :func:`resolve_condition` takes: the five conditions, ``random``, ``hard``."""
 
 
 def get_condition(name: str) -> Condition:
@@ -381,20 +403,35 @@ def jitter_condition(condition: Condition, seed: int) -> Condition:
 
 
 def resolve_condition(name: str, seed: int = 0, *, randomize: bool = False) -> Condition:
-    """``name`` or ``random`` (a seeded pick of the five) to a :class:`Condition`.
+    """``name``, ``random`` (a seeded pick of the five) or ``hard`` to a :class:`Condition`.
+
+    ``hard`` is a seeded pick of the five (light levels jittered) with a seeded set of 2-4 camera
+    faults of seeded strengths (:func:`signalsight.vision.faults.hard_faults`: glare only with
+    the sun, and then the sun low; a wet road likely in rain); its name is ``hard``.
 
     Args:
-        name: a condition name or ``random``.
-        seed: seed of the pick and of the jitter.
-        randomize: also jitter the light levels (always done for ``random``).
+        name: a condition name, ``random`` or ``hard``.
+        seed: seed of the pick and of the jitter (and of the faults for ``hard``).
+        randomize: also jitter the light levels (always done for ``random`` and ``hard``).
 
     >>> resolve_condition("random", 3).name in CONDITIONS
+    True
+    >>> resolve_condition("hard", 3) == resolve_condition("hard", 3)
     True
     """
     if name == "random":
         names = list(CONDITIONS)
         pick = names[int(np.random.default_rng(seed).integers(len(names)))]
         return jitter_condition(CONDITIONS[pick], seed)
+    if name == "hard":
+        names = list(CONDITIONS)
+        rng = np.random.default_rng([seed, zlib.crc32(b"hard")])
+        pick = names[int(rng.integers(len(names)))]
+        faults = hard_faults(seed, pick)
+        hard = replace(jitter_condition(CONDITIONS[pick], seed), name="hard", faults=faults)
+        if faults.glare > 0:  # the glare of a low sun
+            hard = replace(hard, sun_elevation_deg=min(hard.sun_elevation_deg, 12.0))
+        return hard
     condition = get_condition(name)
     return jitter_condition(condition, seed) if randomize else condition
 
@@ -416,6 +453,7 @@ class ObjectTruth:
         visibility: visible pixels / pixels the vehicle would cover un-occluded inside the image.
         visible_px: number of visible pixels.
         distance_m: distance from the camera to the vehicle's centre.
+        kind: the vehicle's class (``car``, ``van``, ``truck``, ``bus``, ``motorbike``).
     """
 
     vehicle_id: str
@@ -424,6 +462,7 @@ class ObjectTruth:
     visibility: float
     visible_px: int
     distance_m: float
+    kind: str = "car"
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -433,15 +472,21 @@ class ObjectTruth:
             "visibility": round(self.visibility, 4),
             "visible_px": self.visible_px,
             "distance_m": round(self.distance_m, 3),
+            "kind": self.kind,
         }
 
 
 @dataclass(frozen=True)
 class RenderedFrame:
-    """A frame and, beside it, the ground truth of every vehicle with at least one visible pixel."""
+    """A frame and, beside it, the ground truth of every vehicle with at least one visible pixel.
+
+    ``dropped``: the camera lost this frame (a fault, :mod:`signalsight.vision.faults`); skip it.
+    It still holds the previous frame's picture and truth, for consumers that do not look.
+    """
 
     image: np.ndarray
     objects: tuple[ObjectTruth, ...]
+    dropped: bool = False
 
 
 # --- colours -----------------------------------------------------------------------------------
@@ -454,8 +499,9 @@ _GRASS = np.array([80, 108, 60], float)
 _YELLOW = np.array([224, 184, 44], float)
 _WHITE = np.array([236, 236, 232], float)
 _LAMP_RGB = np.array([1.0, 0.82, 0.58])  # sodium-ish street lamps
-_GLASS = np.array([36, 44, 54], float)
-_TYRE = np.array([24, 24, 26], float)
+# per material: albedo (the body colour replaces row BODY) and clear-coat/glass reflectivity
+_MATERIAL_RGB = np.array([m[1] or (0, 0, 0) for m in MATERIALS], float)
+_MATERIAL_SPEC = np.array([m[2] for m in MATERIALS], float)
 
 SKYLINE_DISTANCE_M = 350.0  # distant buildings and trees close the view
 
@@ -601,87 +647,40 @@ def render_background(
     return np.ascontiguousarray(np.clip(img, 0, 255).astype(np.uint8)[:, :, ::-1])
 
 
-# --- the vehicle model -------------------------------------------------------------------------
-
-# Faces of a hexahedron whose corners are 0-3 the bottom (rear-right, front-right, front-left,
-# rear-left) and 4-7 the top in the same order. Order: rear, front, right, left, top.
-_FACES = np.array([[0, 3, 7, 4], [1, 5, 6, 2], [0, 4, 5, 1], [3, 2, 6, 7], [4, 5, 6, 7]])
-_FACE_NORMALS = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, 1]], float)
+# --- the vehicle model (meshes in vision/vehicles.py) ---------------------------------------
 
 
-def _solid(x_rear, x_front, y_half, z0, z1, top_rear=None, top_front=None, top_y=None):
-    """Corners (8, 3) in units of (length, width, height) with the front bumper at x = 0."""
-    tr = x_rear if top_rear is None else top_rear
-    tf = x_front if top_front is None else top_front
-    ty = y_half if top_y is None else top_y
-    return np.array(
-        [
-            [x_rear, -y_half, z0],
-            [x_front, -y_half, z0],
-            [x_front, y_half, z0],
-            [x_rear, y_half, z0],
-            [tr, -ty, z1],
-            [tf, -ty, z1],
-            [tf, ty, z1],
-            [tr, ty, z1],
-        ]
-    )
-
-
-# wheels and underbody, body, cabin (a frustum: raked windscreen and rear window)
-_SOLIDS = (
-    _solid(-0.90, -0.08, 0.47, 0.0, 0.26),
-    _solid(-1.0, 0.0, 0.5, 0.17, 0.55, top_rear=-0.99, top_front=-0.02),
-    _solid(-0.84, -0.33, 0.47, 0.55, 1.0, top_rear=-0.76, top_front=-0.50, top_y=0.40),
-)
-# material per solid and face: 0 tyre, 1 body, 2 glass
-_MATERIALS = np.array([[0, 0, 0, 0, 0], [1, 1, 1, 1, 1], [2, 2, 2, 2, 1]])
-# lamps: quads on the front (head) and rear (tail) faces: (x, y0, y1, z0, z1)
-_LAMPS = (
-    (0.004, -0.44, -0.26, 0.36, 0.47),
-    (0.004, 0.26, 0.44, 0.36, 0.47),
-    (-1.004, -0.46, -0.30, 0.40, 0.50),
-    (-1.004, 0.30, 0.46, 0.40, 0.50),
-)
-
-
-def _solid_normals_local() -> np.ndarray:
-    """Outward normals (3 solids, 5 faces, 3) from the corner geometry (units of L, W, H)."""
-    out = np.zeros((len(_SOLIDS), len(_FACES), 3))
-    for i, corners in enumerate(_SOLIDS):
-        centre = corners.mean(axis=0)
-        for j, face in enumerate(_FACES):
-            p = corners[face] * np.array([4.6, 1.9, 1.5])  # typical car, for the slopes
-            n = np.cross(p[1] - p[0], p[3] - p[0])
-            n /= np.linalg.norm(n)
-            if np.dot(n, p.mean(0) - centre * np.array([4.6, 1.9, 1.5])) < 0:
-                n = -n
-            out[i, j] = n
-    return out
-
-
-_NORMALS_LOCAL = _solid_normals_local()
-_N_CORNERS = 8 * len(_SOLIDS)
-_LAMP_CORNERS = np.array(
-    [[[x, y0, z0], [x, y1, z0], [x, y1, z1], [x, y0, z1]] for x, y0, y1, z0, z1 in _LAMPS]
-).reshape(-1, 3)
-_LOCAL_POINTS = np.concatenate([np.concatenate(_SOLIDS), _LAMP_CORNERS])
-
-
-def _vehicle_points_world(poses: Sequence[VehiclePose]) -> tuple[np.ndarray, np.ndarray]:
-    """World corners (N, P, 3) of every vehicle and its forward/left unit vectors (N, 2, 2)."""
+def _vehicle_points_world(
+    poses: Sequence[VehiclePose], mesh: Mesh
+) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N, P, 3) of ``mesh`` for every pose and its forward/left unit vectors."""
     arr = np.array(
         [(p.x_m, p.y_m, p.heading_deg, p.length_m, p.width_m, p.height_m) for p in poses]
     )
     hd = np.radians(arr[:, 2])
     fwd = np.stack([np.sin(hd), np.cos(hd)], 1)
     left = np.stack([-np.cos(hd), np.sin(hd)], 1)
-    lx = _LOCAL_POINTS[None, :, 0] * arr[:, 3:4]
-    ly = _LOCAL_POINTS[None, :, 1] * arr[:, 4:5]
-    z = _LOCAL_POINTS[None, :, 2] * arr[:, 5:6]
+    local = mesh.points
+    lx = local[None, :, 0] * arr[:, 3:4]
+    ly = local[None, :, 1] * arr[:, 4:5]
+    z = local[None, :, 2] * arr[:, 5:6]
     x = arr[:, 0:1] + lx * fwd[:, 0:1] + ly * left[:, 0:1]
     y = arr[:, 1:2] + lx * fwd[:, 1:2] + ly * left[:, 1:2]
     return np.stack([x, y, z], -1), np.stack([fwd, left], 1)
+
+
+@dataclass
+class _Drawn:
+    """One visible vehicle ready to draw (internal)."""
+
+    index: int
+    dist: float
+    px: np.ndarray  # (P, 2) int32 quarter pixels
+    order: list[int]  # faces to fill, back to front, decals last
+    faces: np.ndarray  # (F, MAX_VERTICES) point indices
+    colours: list[tuple[float, float, float]]
+    lamps: list[tuple[int, bool]]  # (face, is_head) lit lamps facing the camera
+    smooth: bool  # anti-aliased edges (vehicles >= 16 px tall; a small one costs less without)
 
 
 # --- the renderer ------------------------------------------------------------------------------
@@ -709,10 +708,16 @@ class Renderer:
     ) -> None:
         self.camera = camera
         self.scene = scene
-        self.condition = get_condition(condition) if isinstance(condition, str) else condition
         self.seed = int(seed)
+        # a name resolves with this camera's seed (``random`` and ``hard`` differ per camera: pass
+        # a resolved Condition for one pick shared by all cameras)
+        self.condition = (
+            resolve_condition(condition, self.seed) if isinstance(condition, str) else condition
+        )
         self.near_m = near_m
         self.background = render_background(camera, scene, self.condition, seed=self.seed)
+        self._faults = Faults(self.condition.faults, camera, seed=self.seed)
+        self.background = self._faults.prepare_background(self.background)
         k = camera.intrinsics
         self._shape = (k.height_px, k.width_px)
         self._ids = np.zeros(self._shape, np.uint8)
@@ -733,6 +738,7 @@ class Renderer:
     def reset(self) -> None:
         """Restart the per-frame random stream (frames repeat exactly after a reset)."""
         self._rng = np.random.default_rng([self.seed, 7])
+        self._faults.reset()
 
     def _build_noise(self) -> None:
         h, w = self._shape
@@ -761,136 +767,167 @@ class Renderer:
 
     # -- shading -----------------------------------------------------------------------------
 
-    def _face_colours(
+    def _shade(
         self,
         poses: Sequence[VehiclePose],
+        mesh: Mesh,
         frames: np.ndarray,
+        face_centre: np.ndarray,
         dist_m: np.ndarray,
         centres_xy: np.ndarray,
-    ) -> np.ndarray:
-        """Shaded BGR colour per vehicle, solid and face: (N, 3, 5, 3) float."""
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Shaded BGR colour (N, F, 3) of every face, and which faces face the camera (N, F)."""
         c = self.condition
         fwd, left = frames[:, 0], frames[:, 1]
-        nl = _NORMALS_LOCAL  # (S, F, 3)
-        nx = nl[None, ..., 0] * fwd[:, None, None, 0] + nl[None, ..., 1] * left[:, None, None, 0]
-        ny = nl[None, ..., 0] * fwd[:, None, None, 1] + nl[None, ..., 1] * left[:, None, None, 1]
-        nz = np.broadcast_to(nl[None, ..., 2], nx.shape)
-        sun = np.maximum(0.0, nx * self._sun[0] + ny * self._sun[1] + nz * self._sun[2])
-        lamp = _lamp_light(centres_xy, self.scene, c.lamps)[:, None, None]
+        nl = mesh.normal  # (F, 3)
+        nx = nl[None, :, 0] * fwd[:, None, 0] + nl[None, :, 1] * left[:, None, 0]
+        ny = nl[None, :, 0] * fwd[:, None, 1] + nl[None, :, 1] * left[:, None, 1]
+        nz = np.broadcast_to(nl[None, :, 2], nx.shape)
+        to_cam = self.camera.pose.centre_m[None, None, :] - face_centre
+        view = to_cam / np.maximum(np.linalg.norm(to_cam, axis=-1, keepdims=True), 1e-9)
+        n_dot_v = nx * view[..., 0] + ny * view[..., 1] + nz * view[..., 2]
+        facing = n_dot_v > 0
+        n_dot_s = nx * self._sun[0] + ny * self._sun[1] + nz * self._sun[2]
+        sun = np.maximum(0.0, n_dot_s)
+        lamp = _lamp_light(centres_xy, self.scene, c.lamps)[:, None]
         light = c.ambient * (0.62 + 0.38 * nz) + c.sun * sun + lamp * (0.55 + 0.45 * nz)
-        body = np.array([p.color_rgb for p in poses], float)[:, None, None, :]
-        albedo = np.where(
-            (_MATERIALS == 1)[None, ..., None],
-            body,
-            np.where((_MATERIALS == 2)[None, ..., None], _GLASS, _TYRE),
-        )
+        mat = mesh.material
+        albedo = np.broadcast_to(_MATERIAL_RGB[mat][None], (len(poses), len(mat), 3)).copy()
+        body = np.array([p.color_rgb for p in poses], float)
+        albedo[:, mat == BODY] = body[:, None, :]
         rgb = albedo * light[..., None]
-        # glass mirrors the sky: a sky-coloured sheen, stronger on the raked screens
-        glass = (_MATERIALS == 2)[None, ..., None]
-        sheen = (0.10 + 0.25 * nz[..., None]) * self._sky_glint * (c.ambient + c.sun)
-        rgb = np.where(glass, rgb + sheen, rgb)
-        fog = np.exp(-dist_m / c.visibility_m)[:, None, None, None]
+        # clear coat and glass: the sky mirrored (stronger at grazing angles), a sun highlight
+        k_spec = _MATERIAL_SPEC[mat][None, :]
+        fresnel = 0.1 + 0.6 * (1.0 - np.clip(n_dot_v, 0.0, 1.0)) ** 3
+        sky = np.where(nz[..., None] > -0.2, self._sky_glint, _ASPHALT)
+        rgb += (k_spec * fresnel)[..., None] * sky * (c.ambient + c.sun)
+        rx = 2 * n_dot_s * nx - self._sun[0]
+        ry = 2 * n_dot_s * ny - self._sun[1]
+        rz = 2 * n_dot_s * nz - self._sun[2]
+        r_dot_v = np.clip(rx * view[..., 0] + ry * view[..., 1] + rz * view[..., 2], 0.0, 1.0)
+        rgb += (k_spec * c.sun * 330.0 * r_dot_v**24 * (n_dot_s > 0))[..., None]
+        if c.headlights:
+            rgb[:, mat == HEAD] = (255.0, 250.0, 236.0)
+            rgb[:, mat == TAIL] = (255.0, 42.0, 36.0)
+        fog = np.exp(-dist_m / c.visibility_m)[:, None, None]
         rgb = rgb * fog + self._haze * (1 - fog)
-        return np.clip(rgb, 0, 255)[..., ::-1]
+        return np.clip(rgb, 0, 255)[..., ::-1], facing
 
-    # -- one frame ---------------------------------------------------------------------------
-
-    def render(self, poses: Sequence[VehiclePose]) -> RenderedFrame:
-        """Draw ``poses`` over the background; return the frame and its ground truth."""
-        img = self.background.copy()
+    def _prepare(self, poses: Sequence[VehiclePose]) -> list[_Drawn]:
+        """Project every vehicle; keep those in view, far to near, with their faces in order."""
         cam = self.camera
         h, w = self._shape
-        c = self.condition
-        objects: list[ObjectTruth] = []
-        visible_idx: list[int] = []
-        if poses:
-            pts, frames = _vehicle_points_world(poses)
+        groups: dict[int, tuple[Mesh, list[int]]] = {}
+        for i, p in enumerate(poses):
+            mesh = mesh_for(p.kind, p.vehicle_id)
+            groups.setdefault(id(mesh), (mesh, []))[1].append(i)
+        drawn: list[_Drawn] = []
+        for mesh, idx in groups.values():
+            pts, frames = _vehicle_points_world([poses[i] for i in idx], mesh)
             uv, depth = project_points(cam, pts)
-            centre = pts[:, :_N_CORNERS].mean(axis=1)
-            rel = centre - cam.pose.centre_m
-            dist = np.linalg.norm(rel, axis=1)
             umin, vmin = uv[..., 0].min(1), uv[..., 1].min(1)
             umax, vmax = uv[..., 0].max(1), uv[..., 1].max(1)
             keep = (
                 (depth.min(1) > self.near_m) & (umax >= 0) & (umin < w) & (vmax >= 0) & (vmin < h)
             )
-            visible_idx = [int(i) for i in np.argsort(-dist) if keep[i]]
-        if not visible_idx:
-            return RenderedFrame(self._finish(img, None), ())
+            if not keep.any():
+                continue
+            k = np.flatnonzero(keep)
+            sub = [poses[idx[i]] for i in k]
+            pts, frames, uv = pts[k], frames[k], uv[k]
+            centre = pts.mean(axis=1)
+            dist = np.linalg.norm(centre - cam.pose.centre_m, axis=1)
+            face_centre = np.matmul(mesh.centre_weights, pts)
+            colours, facing = self._shade(sub, mesh, frames, face_centre, dist, centre[:, :2])
+            face_depth = np.linalg.norm(face_centre - cam.pose.centre_m, axis=-1)
+            px = np.clip(np.round(uv * 4.0), -(1 << 24), 1 << 24).astype(np.int32)  # shift=2
+            # projected area of each face (quarter pixels squared), to skip sub-pixel faces
+            fp = px[:, mesh.faces].astype(np.float64)  # (N, F, V, 2)
+            area = 0.5 * np.abs(
+                (fp[..., 0] * np.roll(fp[..., 1], -1, axis=2)).sum(2)
+                - (fp[..., 1] * np.roll(fp[..., 0], -1, axis=2)).sum(2)
+            )
+            height_px = (vmax - vmin)[k]
+            draw = facing & (area > 8.0)  # half a pixel
+            lit = (mesh.material == HEAD) | (mesh.material == TAIL)
+            head = mesh.material == HEAD
+            for j in range(len(sub)):
+                body = np.flatnonzero(draw[j] & ~mesh.decal)
+                body = body[np.argsort(-face_depth[j, body], kind="stable")]
+                decals = np.flatnonzero(draw[j] & mesh.decal) if height_px[j] >= 10 else body[:0]
+                lamps = (
+                    [(int(f), bool(head[f])) for f in np.flatnonzero(facing[j] & lit)]
+                    if self.condition.headlights
+                    else []
+                )
+                drawn.append(
+                    _Drawn(
+                        idx[int(k[j])],
+                        float(dist[j]),
+                        px[j],
+                        [*body.tolist(), *decals.tolist()],
+                        mesh.faces,
+                        colours[j].tolist(),
+                        lamps,
+                        bool(height_px[j] >= 16),
+                    )
+                )
+        drawn.sort(key=lambda d: -d.dist)
+        return drawn
 
-        sel = np.array(visible_idx)
-        sel_poses = [poses[i] for i in sel]
-        pts_s, uv_s, frames_s, dist_s = pts[sel], uv[sel], frames[sel], dist[sel]
-        colours = self._face_colours(sel_poses, frames_s, dist_s, centre[sel, :2]).tolist()
-        # face visibility: outward normal towards the camera (exact for convex solids)
-        corners = pts_s[:, :_N_CORNERS].reshape(len(sel), len(_SOLIDS), 8, 3)
-        face_pts = corners[:, :, _FACES]  # (N, S, F, 4, 3)
-        face_centre = face_pts.mean(axis=3)
-        a = face_pts[:, :, :, 1] - face_pts[:, :, :, 0]
-        b = face_pts[:, :, :, 3] - face_pts[:, :, :, 0]
-        normal = np.cross(a, b)
-        to_cam = cam.pose.centre_m - face_centre
-        solid_centre = corners.mean(axis=2, keepdims=True)
-        outward = np.sign(np.einsum("nsfk,nsfk->nsf", normal, face_centre - solid_centre))
-        facing = np.einsum("nsfk,nsfk->nsf", normal, to_cam) * outward > 0
-        px = np.clip(np.round(uv_s * 4.0), -(1 << 24), 1 << 24).astype(np.int32)  # shift=2
-        face_px = np.ascontiguousarray(
-            px[:, :_N_CORNERS].reshape(len(sel), len(_SOLIDS), 8, 2)[:, :, _FACES]
+    def _draw_vehicles(
+        self, img: np.ndarray, poses: Sequence[VehiclePose]
+    ) -> tuple[list[ObjectTruth], list[tuple[int, int, float, bool]] | None]:
+        """Draw ``poses`` into ``img``; return their truths (nearest first) and lamp glows."""
+        h, w = self._shape
+        c = self.condition
+        drawn = self._prepare(poses)
+        if not drawn:
+            return [], None
+        sel_poses = [poses[d.index] for d in drawn]
+        hd = np.radians([p.heading_deg for p in sel_poses])
+        frames = np.stack(
+            [np.stack([np.sin(hd), np.cos(hd)], 1), np.stack([-np.cos(hd), np.sin(hd)], 1)], 1
         )
-        lamp_px = np.ascontiguousarray(px[:, _N_CORNERS:].reshape(len(sel), len(_LAMPS), 4, 2))
-        facing_l = facing.tolist()
-        front_visible = facing[:, 1, 1].tolist()
-        rear_visible = facing[:, 1, 0].tolist()
-
         if c.headlights:
-            self._draw_beams(img, frames_s, sel_poses, dist_s)
+            self._draw_beams(img, frames, sel_poses, [d.dist for d in drawn])
+        self._draw_contact_shadows(img, sel_poses, frames)
         if c.shadows and c.sun > 0:
-            self._draw_shadows(img, sel_poses, frames_s)
-
+            self._draw_shadows(img, sel_poses, frames)
         ids = self._ids
         ids.fill(0)
-        if len(sel) > 254:
+        if len(drawn) > 254:
             ids = np.zeros(self._shape, np.uint16)
-        # per-vehicle region of interest in whole pixels (px is in quarter pixels)
-        lo = np.floor(px.min(axis=1) / 4.0).astype(int) - 1
-        hi = np.floor(px.max(axis=1) / 4.0).astype(int) + 2
-        rx1 = np.clip(lo[:, 0], 0, w).tolist()
-        ry1 = np.clip(lo[:, 1], 0, h).tolist()
-        rx2 = np.clip(hi[:, 0], 0, w).tolist()
-        ry2 = np.clip(hi[:, 1], 0, h).tolist()
-        head = (235, 250, 255) if c.headlights else (205, 210, 214)
-        tail = (40, 40, 255) if c.headlights else (30, 28, 150)
         glow: list[tuple[int, int, float, bool]] = []
         full: list[tuple[int, tuple[int, int, int, int]]] = []
-        n_solids, n_faces = len(_SOLIDS), len(_FACES)
-        for n in range(len(sel)):
+        rois = []
+        for n, d in enumerate(drawn):
             fid = n + 1
-            for s in range(n_solids):
-                fs = facing_l[n][s]
-                cs = colours[n][s]
-                for f in range(n_faces):
-                    if fs[f]:
-                        poly = face_px[n, s, f]
-                        cv2.fillConvexPoly(img, poly, cs[f], cv2.LINE_8, 2)
-                        cv2.fillConvexPoly(ids, poly, fid, cv2.LINE_8, 2)
-            for lamp, visible, colour, is_head in (
-                (0, front_visible[n], head, True),
-                (1, front_visible[n], head, True),
-                (2, rear_visible[n], tail, False),
-                (3, rear_visible[n], tail, False),
-            ):
-                if visible:
-                    cv2.fillConvexPoly(img, lamp_px[n, lamp], colour, cv2.LINE_8, 2)
-                    if c.headlights:
-                        glow.append((*_centre_px(lamp_px[n, lamp]), float(dist_s[n]), is_head))
+            px = d.px
+            line = cv2.LINE_AA if d.smooth else cv2.LINE_8
+            for f in d.order:
+                cv2.fillConvexPoly(img, px[d.faces[f]], d.colours[f], line, 2)
+            cv2.fillConvexPoly(ids, cv2.convexHull(px), fid, cv2.LINE_8, 2)
+            for f, is_head in d.lamps:
+                m = px[d.faces[f]].mean(axis=0) / 4.0
+                glow.append((int(m[0]), int(m[1]), d.dist, is_head))
+            lo = np.floor(px.min(axis=0) / 4.0).astype(int) - 1
+            hi = np.floor(px.max(axis=0) / 4.0).astype(int) + 2
+            roi = (
+                int(np.clip(lo[0], 0, w)),
+                int(np.clip(lo[1], 0, h)),
+                int(np.clip(hi[0], 0, w)),
+                int(np.clip(hi[1], 0, h)),
+            )
+            rois.append(roi)
             # right after drawing, the vehicle's id covers its whole (un-occluded) silhouette
-            full.append(_id_pixels(ids, fid, rx1[n], ry1[n], rx2[n], ry2[n]))
-
-        for n in range(len(sel)):
+            full.append(_id_pixels(ids, fid, *roi))
+        objects: list[ObjectTruth] = []
+        for n, d in enumerate(drawn):
             area, full_box = full[n]
             if area == 0:
                 continue
-            count, box = _id_pixels(ids, n + 1, rx1[n], ry1[n], rx2[n], ry2[n])
+            count, box = _id_pixels(ids, n + 1, *rois[n])
             if count == 0:
                 continue
             objects.append(
@@ -900,10 +937,29 @@ class Renderer:
                     full_box_xyxy=full_box,
                     visibility=min(1.0, count / area),
                     visible_px=count,
-                    distance_m=float(dist_s[n]),
+                    distance_m=d.dist,
+                    kind=sel_poses[n].kind,
                 )
             )
         objects.reverse()  # nearest first
+        return objects, glow
+
+    # -- one frame ---------------------------------------------------------------------------
+
+    def render(self, poses: Sequence[VehiclePose], t_s: float | None = None) -> RenderedFrame:
+        """The frame of ``poses`` and its ground truth, through the condition's camera faults.
+
+        Args:
+            poses: the vehicles.
+            t_s: the frame's time, for the time-varying faults (shake, exposure); by default the
+                frame count over ``condition.faults.fps``.
+        """
+        return self._faults.apply(self._render(poses), t_s)
+
+    def _render(self, poses: Sequence[VehiclePose]) -> RenderedFrame:
+        """Draw ``poses`` over the background; return the frame and its ground truth."""
+        img = self.background.copy()
+        objects, glow = self._draw_vehicles(img, poses) if poses else ([], None)
         return RenderedFrame(self._finish(img, glow), tuple(objects))
 
     def _ground_quads(self, quads_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -913,10 +969,33 @@ class Renderer:
         ok = depth.min(axis=1) > self.near_m
         return np.clip(np.round(uv * 4.0), -(1 << 24), 1 << 24).astype(np.int32), ok
 
+    def _draw_contact_shadows(
+        self, img: np.ndarray, poses: Sequence[VehiclePose], frames: np.ndarray
+    ) -> None:
+        """The dark patch right under every vehicle (ambient occlusion), in every light."""
+        colour = tuple(float(x) for x in (_ASPHALT * 0.22 * (self.condition.ambient + 0.3))[::-1])
+        arr = np.array([(p.x_m, p.y_m, p.length_m, p.width_m) for p in poses])
+        front = arr[:, None, 0:2]
+        hw = (arr[:, 3:4] * 0.5 + 0.08)[..., None]
+        back = (arr[:, 2:3] - 0.05)[..., None]
+        f_, l_ = frames[:, 0][:, None, :], frames[:, 1][:, None, :]
+        quad = np.concatenate(
+            [
+                front - f_ * 0.1 + l_ * hw,
+                front - f_ * 0.1 - l_ * hw,
+                front - f_ * back - l_ * hw,
+                front - f_ * back + l_ * hw,
+            ],
+            axis=1,
+        )
+        px, ok = self._ground_quads(quad)
+        for n in np.flatnonzero(ok):
+            cv2.fillConvexPoly(img, px[n], colour, cv2.LINE_AA, 2)
+
     def _draw_shadows(self, img: np.ndarray, poses: Sequence[VehiclePose], frames) -> None:
         el = math.radians(max(self.condition.sun_elevation_deg, 5.0))
         off = -self._sun[:2] / max(np.hypot(*self._sun[:2]), 1e-9) / math.tan(el)
-        colour = tuple(float(x) for x in (_ASPHALT * 0.45 * (self.condition.ambient + 0.2))[::-1])
+        colour = tuple(float(x) for x in (_ASPHALT * 0.62 * (self.condition.ambient + 0.2))[::-1])
         arr = np.array([(p.x_m, p.y_m, p.length_m, p.width_m, p.height_m) for p in poses])
         fwd, left = frames[:, 0], frames[:, 1]
         front = arr[:, None, 0:2]
@@ -974,6 +1053,9 @@ class Renderer:
                 cv2.circle(layer, (x // 2, y // 2), r if head else max(1, r // 2), colour, -1)
             layer = cv2.GaussianBlur(layer, (0, 0), 1.5)
             cv2.add(img, cv2.resize(layer, (w, h), interpolation=cv2.INTER_LINEAR), dst=img)
+        # the lens: a real camera never shows a one-pixel step (and a detector trained on photos
+        # has never seen one)
+        cv2.GaussianBlur(img, (3, 3), 0.45, dst=img)
         if self._rain:
             cv2.add(img, self._rain[int(self._rng.integers(len(self._rain)))], dst=img)
         if self._noise:
