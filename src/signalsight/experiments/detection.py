@@ -19,6 +19,7 @@ weights, exported with PyTorch when installed), since real weights cannot be fet
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import statistics
@@ -153,19 +154,85 @@ def _backend_options(
 # --- evaluation --------------------------------------------------------------------------------
 
 
+HEIGHT_BANDS_PX = ((8, 16), (16, 24), (24, 48), (48, 10_000))
+
+
+def _band_name(lo: int, hi: int) -> str:
+    return f"{lo}+" if hi >= 10_000 else f"{lo}-{hi}"
+
+
+class _Breakdown:
+    """Recall at IoU 0.5 per target height band and per vehicle class (targets: >= 50 % visible
+    and >= 8 px tall, whatever --min-height-px says, so the small cars are always reported)."""
+
+    def __init__(self) -> None:
+        self.bands = {_band_name(*b): [0, 0] for b in HEIGHT_BANDS_PX}
+        self.kinds: dict[str, list[int]] = {}
+
+    def add(self, lf: Any, det: Any) -> None:
+        from signalsight.vision.detect.evaluate import match_frame
+
+        tgt = [o for o in lf.objects if _counts(o, 8)]
+        ign = [o.box_xyxy for o in lf.objects if o not in tgt]
+        m = match_frame(det.xyxy, det.confidence, [o.box_xyxy for o in tgt], ign)
+        found = m.target_found if m.target_found is not None else np.zeros(len(tgt), bool)
+        for o, hit in zip(tgt, found, strict=True):
+            h = o.box_xyxy[3] - o.box_xyxy[1]
+            for lo, hi in HEIGHT_BANDS_PX:
+                if lo <= h < hi:
+                    cell = self.bands[_band_name(lo, hi)]
+                    cell[0] += 1
+                    cell[1] += int(hit)
+            kind = self.kinds.setdefault(getattr(o, "kind", "car"), [0, 0])
+            kind[0] += 1
+            kind[1] += int(hit)
+
+    def to_dict(self) -> dict[str, Any]:
+        def table(cells: dict[str, list[int]]) -> dict[str, Any]:
+            return {
+                k: {"targets": n, "recall": round(hit / n, 4) if n else None}
+                for k, (n, hit) in cells.items()
+            }
+
+        return {"recall_by_height_px": table(self.bands), "recall_by_kind": table(self.kinds)}
+
+
+def _counts(o: Any, min_height_px: float) -> bool:
+    """A target: >= 50 % visible, >= 50 % inside the frame, >= ``min_height_px`` tall."""
+    return (
+        o.visibility >= 0.5
+        and getattr(o, "in_frame", 1.0) >= 0.5
+        and o.box_xyxy[3] - o.box_xyxy[1] >= min_height_px
+    )
+
+
+def _split_targets(lf: Any, min_height_px: float | None) -> tuple[list[Any], list[Any]]:
+    """Targets and ignore boxes of a frame (``min_height_px`` None: the default 1/45 rule)."""
+    if min_height_px is None:
+        return [o.box_xyxy for o in lf.targets], [o.box_xyxy for o in lf.ignored]
+    tgt: list[Any] = []
+    ign: list[Any] = []
+    for o in lf.objects:
+        (tgt if _counts(o, min_height_px) else ign).append(o.box_xyxy)
+    return tgt, ign
+
+
 def _score(
     frames: Sequence[Any],
     dets: Sequence[Any],
     accs: Sequence[Any],
     on_frames: Callable[[int], None] | None,
+    min_height_px: float | None = None,
+    breakdown: _Breakdown | None = None,
 ) -> None:
     from signalsight.vision.detect.evaluate import match_frame
 
     for lf, d in zip(frames, dets, strict=True):
-        tgt = [o.box_xyxy for o in lf.targets]
-        ign = [o.box_xyxy for o in lf.ignored]
+        tgt, ign = _split_targets(lf, min_height_px)
         for a in accs:
             a.add(match_frame(d.xyxy, d.confidence, tgt, ign, iou_threshold=a.iou_threshold))
+        if breakdown is not None:
+            breakdown.add(lf, d)
     if on_frames is not None:
         on_frames(len(frames))
 
@@ -180,6 +247,7 @@ def evaluate_backend(
     cameras: Sequence[str] = ("north", "south", "east", "west"),
     sumo_warmup_s: float = 60.0,
     on_frames: Callable[[int], None] | None = None,
+    min_height_px: float | None = None,
 ) -> tuple[list[dict[str, Any]], Any]:
     """Score a backend per condition; returns the result rows and the detector's config.
 
@@ -202,6 +270,10 @@ def evaluate_backend(
     for condition in conditions:
         acc = MetricsAccumulator(iou)
         acc50 = MetricsAccumulator(0.5)
+        breakdown = _Breakdown()
+        score = functools.partial(
+            _score, on_frames=on_frames, min_height_px=min_height_px, breakdown=breakdown
+        )
         for seed in seeds:
             stream = labelled_frames(
                 seed,
@@ -222,22 +294,21 @@ def evaluate_backend(
                         det = detectors[lf.camera] = make_detector()
                     d = det.detect(lf.image)
                     if lf.frame_index >= extra:
-                        _score([lf], [d], (acc, acc50), on_frames)
+                        score([lf], [d], (acc, acc50))
                     continue
                 batch.append(lf)
                 if len(batch) == len(cameras):
-                    _score(
-                        batch, probe.detect_batch([b.image for b in batch]), (acc, acc50), on_frames
-                    )
+                    score(batch, probe.detect_batch([b.image for b in batch]), (acc, acc50))
                     batch = []
             if batch:
-                _score(batch, probe.detect_batch([b.image for b in batch]), (acc, acc50), on_frames)
+                score(batch, probe.detect_batch([b.image for b in batch]), (acc, acc50))
         m, m50 = acc.result(), acc50.result()
         row: dict[str, Any] = {"condition": condition, **m.to_dict()}
         row["ap50"] = m50.to_dict()["ap"]
         row.pop("ap")
         if iou != 0.5:
             row[f"ap{round(iou * 100)}"] = m.to_dict()["ap"]
+        row.update(breakdown.to_dict())
         rows.append(row)
     return rows, probe.config
 
@@ -270,6 +341,14 @@ def evaluate_detect_command(
         int, typer.Option("--frames", help="Scored frames per camera and seed (5 frames/s).")
     ] = 60,
     iou: Annotated[float, typer.Option("--iou", help="IoU for a true positive.")] = 0.5,
+    min_height_px: Annotated[
+        float | None,
+        typer.Option(
+            "--min-height-px",
+            help="Targets are >= this many px tall (smaller vehicles become ignore regions); "
+            "default 1/45 of the frame height (8 px at 360 rows).",
+        ),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print machine-readable JSON only.")
     ] = False,
@@ -299,7 +378,8 @@ def evaluate_detect_command(
     """Precision, recall and AP50 of a detector per condition on unseen rendered SUMO scenes.
 
     Each seed is a SUMO run of the two-ring map filmed by the four cameras (60 s warm-up, then
-    --frames frames at 5 frames/s). Vehicles < 50 % visible or < 8 px tall are ignore regions.
+    --frames frames at 5 frames/s; the 'urban' vehicle mix). Vehicles < 50 % visible or < 8 px
+    tall (--min-height-px) are ignore regions. Recall is also given per height band and class.
 
     Example: signalsight evaluate detect --backend bgsub --seeds 0-1 --frames 60 --json
     """
@@ -318,6 +398,8 @@ def evaluate_detect_command(
         raise ValueError(f"--frames must be >= 1, got {frames}")
     if not 0.0 < iou <= 1.0:
         raise ValueError(f"--iou must be in (0, 1], got {iou}")
+    if min_height_px is not None and not (math.isfinite(min_height_px) and min_height_px >= 1):
+        raise ValueError(f"--min-height-px must be >= 1, got {min_height_px}")
     options = _backend_options(backend, cfg, weights, model, names, conf)
     options.update(parse_settings(settings or []))
     try:
@@ -337,10 +419,12 @@ def evaluate_detect_command(
             n_frames=frames,
             iou=iou,
             on_frames=lambda n: progress.advance(task, n),
+            min_height_px=min_height_px,
         )
     result = {
         "backend": backend,
         "iou": iou,
+        "min_height_px": min_height_px,
         "results": rows,
         "seeds": list(seed_list),
         "frames_per_camera": frames,
@@ -383,6 +467,16 @@ def evaluate_detect_command(
             )
         )
     Console().print(t)
+    for r in rows:
+        bands = ", ".join(
+            f"{k} px {v['recall']:.2f} ({v['targets']})"
+            for k, v in r["recall_by_height_px"].items()
+            if v["targets"]
+        )
+        kinds = ", ".join(
+            f"{k} {v['recall']:.2f} ({v['targets']})" for k, v in r["recall_by_kind"].items()
+        )
+        Console().print(f"{r['condition']}: recall by height {bands}; by class {kinds}")
     Console().print(f"wall time {result['wall_s']:.1f} s")
 
 

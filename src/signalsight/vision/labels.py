@@ -32,6 +32,7 @@ __all__ = [
     "CONDITIONS_TRAIN",
     "EVAL_SEEDS",
     "MIN_HEIGHT_FRACTION",
+    "MIN_IN_FRAME",
     "MIN_VISIBILITY",
     "SPLITS",
     "TRAIN_SEEDS",
@@ -46,6 +47,7 @@ SPLITS = {"train": TRAIN_SEEDS, "eval": EVAL_SEEDS}
 CONDITIONS_TRAIN = ("day", "dusk", "night", "rain", "fog", "hard")
 CONDITIONS_EVAL = ("day", "dusk", "night", "rain", "fog", "hard")
 MIN_VISIBILITY = 0.5
+MIN_IN_FRAME = 0.5  # of the silhouette inside the image
 MIN_HEIGHT_FRACTION = 1.0 / 45.0  # of the frame height: 8 px at 360 rows
 
 
@@ -77,12 +79,14 @@ def is_target(
 ) -> bool:
     """Whether ``obj`` counts in precision/recall; otherwise it is *ignore*.
 
-    A target is at least ``min_visibility`` visible and its visible box is at least
-    ``min_height_fraction * image_height_px`` pixels tall (pass the frame's height).
+    A target is at least ``min_visibility`` visible, at least half inside the frame (a vehicle
+    the image edge cuts to a slice of roof is no detection target), and its visible box is at
+    least ``min_height_fraction * image_height_px`` pixels tall (pass the frame's height).
     """
     _, y1, _, y2 = obj.box_xyxy
     return (
         obj.visibility >= min_visibility
+        and getattr(obj, "in_frame", 1.0) >= MIN_IN_FRAME
         and (y2 - y1) >= min_height_fraction * image_height_px - 1e-9
     )
 

@@ -454,6 +454,8 @@ class ObjectTruth:
         visible_px: number of visible pixels.
         distance_m: distance from the camera to the vehicle's centre.
         kind: the vehicle's class (``car``, ``van``, ``truck``, ``bus``, ``motorbike``).
+        in_frame: the share of the whole silhouette inside the image (a vehicle cut by the
+            frame edge shows a fraction; detection ignores those under half).
     """
 
     vehicle_id: str
@@ -463,6 +465,7 @@ class ObjectTruth:
     visible_px: int
     distance_m: float
     kind: str = "car"
+    in_frame: float = 1.0
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -473,6 +476,7 @@ class ObjectTruth:
             "visible_px": self.visible_px,
             "distance_m": round(self.distance_m, 3),
             "kind": self.kind,
+            "in_frame": round(self.in_frame, 4),
         }
 
 
@@ -901,13 +905,16 @@ class Renderer:
         glow: list[tuple[int, int, float, bool]] = []
         full: list[tuple[int, tuple[int, int, int, int]]] = []
         rois = []
+        in_frame: list[float] = []
         for n, d in enumerate(drawn):
             fid = n + 1
             px = d.px
             line = cv2.LINE_AA if d.smooth else cv2.LINE_8
             for f in d.order:
                 cv2.fillConvexPoly(img, px[d.faces[f]], d.colours[f], line, 2)
-            cv2.fillConvexPoly(ids, cv2.convexHull(px), fid, cv2.LINE_8, 2)
+            hull = cv2.convexHull(px)
+            cv2.fillConvexPoly(ids, hull, fid, cv2.LINE_8, 2)
+            in_frame.append(_in_frame_fraction(hull, w, h))
             for f, is_head in d.lamps:
                 m = px[d.faces[f]].mean(axis=0) / 4.0
                 glow.append((int(m[0]), int(m[1]), d.dist, is_head))
@@ -939,6 +946,7 @@ class Renderer:
                     visible_px=count,
                     distance_m=d.dist,
                     kind=sel_poses[n].kind,
+                    in_frame=in_frame[n],
                 )
             )
         objects.reverse()  # nearest first
@@ -1065,6 +1073,24 @@ class Renderer:
             oy, ox = (int(v) for v in self._rng.integers(0, self._pad, 2))
             cv2.subtract(img, neg[oy : oy + h, ox : ox + w], dst=img)
         return img
+
+
+def _in_frame_fraction(hull_qpx: np.ndarray, w: int, h: int) -> float:
+    """The share of a silhouette (convex hull in quarter pixels) inside the ``w x h`` image."""
+    pts = hull_qpx.reshape(-1, 2).astype(np.float32) / 4.0
+    total = float(cv2.contourArea(pts))
+    if total <= 1e-6:
+        return 1.0
+    if (
+        pts[:, 0].min() >= 0
+        and pts[:, 1].min() >= 0
+        and pts[:, 0].max() <= w
+        and (pts[:, 1].max() <= h)
+    ):
+        return 1.0
+    rect = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32)
+    inside, _ = cv2.intersectConvexConvex(pts, rect)
+    return float(min(1.0, max(0.0, inside / total)))
 
 
 def _centre_px(quad_px4: np.ndarray) -> tuple[int, int]:

@@ -79,12 +79,13 @@ def _inside_fraction(det: np.ndarray, region: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class FrameMatch:
     """One frame's matching: the kept detections' confidences, whether each is a true positive,
-    the number of targets, and how many detections were ignored."""
+    the number of targets, how many detections were ignored, and which targets were found."""
 
     confidence: np.ndarray
     is_tp: np.ndarray
     n_targets: int
     n_ignored: int = 0
+    target_found: np.ndarray | None = None
 
     @property
     def tp(self) -> int:
@@ -139,7 +140,9 @@ def match_frame(
             continue
         keep_conf.append(conf[i])
         keep_tp.append(False)
-    return FrameMatch(np.array(keep_conf, float), np.array(keep_tp, bool), len(tgt), n_ignored)
+    return FrameMatch(
+        np.array(keep_conf, float), np.array(keep_tp, bool), len(tgt), n_ignored, taken
+    )
 
 
 def average_precision(confidence: np.ndarray, is_tp: np.ndarray, n_targets: int) -> float:
