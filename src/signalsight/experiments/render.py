@@ -73,6 +73,14 @@ def render_command(
     fps: Annotated[float, typer.Option("--fps", help="Camera frames per second.")] = 5.0,
     width: Annotated[int, typer.Option("--width", help="Frame width in pixels.")] = 640,
     height: Annotated[int, typer.Option("--height", help="Frame height in pixels.")] = 360,
+    vehicle_mix: Annotated[
+        str,
+        typer.Option(
+            "--vehicle-mix",
+            help="cars (the paper's: every vehicle a Giulia) or urban (82 % cars, 8 % vans, "
+            "4 % trucks, 3 % buses, 3 % motorbikes).",
+        ),
+    ] = "cars",
 ) -> None:
     """Simulate the two rings (fixed-time control) and film the junction cameras, with ground truth.
 
@@ -96,7 +104,7 @@ def render_command(
     if left < 0 or right < 0:
         raise ValueError(f"--left and --right must be >= 0 vehicles, got {left} and {right}")
     intrinsics = CameraIntrinsics(width, height)
-    config = RunConfig(controller="fixed", duration_s=duration, seed=seed)
+    config = RunConfig(controller="fixed", duration_s=duration, seed=seed, vehicle_mix=vehicle_mix)
     cond = resolve_condition(condition, seed)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -685,6 +685,7 @@ class _Drawn:
     colours: list[tuple[float, float, float]]
     lamps: list[tuple[int, bool]]  # (face, is_head) lit lamps facing the camera
     smooth: bool  # anti-aliased edges (vehicles >= 16 px tall; a small one costs less without)
+    roi: tuple[int, int, int, int]  # unclipped bounding region in whole pixels, a margin round it
 
 
 # --- the renderer ------------------------------------------------------------------------------
@@ -852,6 +853,8 @@ class Renderer:
                 - (fp[..., 1] * np.roll(fp[..., 0], -1, axis=2)).sum(2)
             )
             height_px = (vmax - vmin)[k]
+            lo = (np.floor(px.min(axis=1) / 4.0).astype(int) - 1).tolist()
+            hi = (np.floor(px.max(axis=1) / 4.0).astype(int) + 2).tolist()
             draw = facing & (area > 8.0)  # half a pixel
             lit = (mesh.material == HEAD) | (mesh.material == TAIL)
             head = mesh.material == HEAD
@@ -874,6 +877,7 @@ class Renderer:
                         colours[j].tolist(),
                         lamps,
                         bool(height_px[j] >= 16),
+                        (lo[j][0], lo[j][1], hi[j][0], hi[j][1]),
                     )
                 )
         drawn.sort(key=lambda d: -d.dist)
@@ -918,14 +922,8 @@ class Renderer:
             for f, is_head in d.lamps:
                 m = px[d.faces[f]].mean(axis=0) / 4.0
                 glow.append((int(m[0]), int(m[1]), d.dist, is_head))
-            lo = np.floor(px.min(axis=0) / 4.0).astype(int) - 1
-            hi = np.floor(px.max(axis=0) / 4.0).astype(int) + 2
-            roi = (
-                int(np.clip(lo[0], 0, w)),
-                int(np.clip(lo[1], 0, h)),
-                int(np.clip(hi[0], 0, w)),
-                int(np.clip(hi[1], 0, h)),
-            )
+            x1, y1, x2, y2 = d.roi  # whole pixels (px is in quarter pixels)
+            roi = (min(max(x1, 0), w), min(max(y1, 0), h), min(max(x2, 0), w), min(max(y2, 0), h))
             rois.append(roi)
             # right after drawing, the vehicle's id covers its whole (un-occluded) silhouette
             full.append(_id_pixels(ids, fid, *roi))

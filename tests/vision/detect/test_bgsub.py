@@ -64,7 +64,8 @@ def test_moving_vehicles_are_found():
 
 def run_stop(det, renderer, lane, n_stopped):
     warm_up(det, renderer, lane, 40)
-    car = [pose(lane, 0.5, "stopped", (30, 30, 30))]
+    # a red car: a near-black one reads as a shadow to the shadow removal (a bgsub limit)
+    car = [pose(lane, 0.5, "stopped", (150, 30, 30))]
     frames = [renderer.render(car) for _ in range(8)]  # the same scene, fresh sensor noise
     for k in range(n_stopped):
         d = det.detect(frames[k % 8].image)
@@ -82,7 +83,8 @@ def test_plain_mog2_learning_would_lose_it():
     renderer, lane = scene()
     mog = cv2.createBackgroundSubtractorMOG2(history=100, varThreshold=25, detectShadows=True)
     warm_up(type("D", (), {"detect": lambda self, f: mog.apply(f)})(), renderer, lane, 40)
-    car = [pose(lane, 0.5, "stopped", (30, 30, 30))]
+    # a red car: a near-black one reads as a shadow to the shadow removal (a bgsub limit)
+    car = [pose(lane, 0.5, "stopped", (150, 30, 30))]
     frames = [renderer.render(car) for _ in range(8)]
     for k in range(int(60 * FPS)):
         fg = mog.apply(frames[k % 8].image)
