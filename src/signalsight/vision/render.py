@@ -543,23 +543,36 @@ def _ground_colours(
         half = lane.width_m / 2.0
         has_stop = id(lane) in stop_ids or lane.shape_xy_m in stop_shapes
         for a, d, length, last in _lane_frames(lane):
-            rel = xy - a
+            # only the points near the segment can change (its box grown by the verge's width)
+            end = a + d * length
+            m = half + 3.0
+            near = np.flatnonzero(
+                (xy[:, 0] >= min(a[0], end[0]) - m)
+                & (xy[:, 0] <= max(a[0], end[0]) + m)
+                & (xy[:, 1] >= min(a[1], end[1]) - m)
+                & (xy[:, 1] <= max(a[1], end[1]) + m)
+            )
+            if len(near) == 0:
+                continue
+            rel = xy[near] - a
             t = rel @ d
             s = rel @ np.array([-d[1], d[0]])
             along = (t >= -0.02) & (t <= length + 0.02)
             inside = along & (np.abs(s) <= half)
             kerb = along & (s < -half) & (s >= -half - 0.25)
             pave = along & (s < -half - 0.25) & (s >= -half - 2.8)
-            layer = np.where(pave & (layer < 1), 1, layer)
-            layer = np.where(kerb & (layer < 2), 2, layer)
-            layer = np.where(inside, 3, layer)
+            lay = layer[near]
+            lay = np.where(pave & (lay < 1), 1, lay)
+            lay = np.where(kerb & (lay < 2), 2, lay)
+            layer[near] = np.where(inside, 3, lay)
             # double yellow centre line: each direction paints its half
             yellow = along & (np.abs(s - (half - 0.10)) <= 0.055)
             white = along & (s >= -half + 0.06) & (s <= -half + 0.2)
             if last and has_stop:
                 white |= (t >= length - 0.45) & (t <= length - 0.02) & (np.abs(s) <= half - 0.1)
-            marking = np.where(yellow, 2, marking)
-            marking = np.where(white, 1, marking)
+            mark = marking[near]
+            mark = np.where(yellow, 2, mark)
+            marking[near] = np.where(white, 1, mark)
     if scene.junction_xy_m:
         from matplotlib.path import Path as MplPath
 
