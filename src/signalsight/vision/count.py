@@ -10,7 +10,7 @@ the centre of its bounding box:
    reappears in sector 2.
 
 :class:`LaneCounter` does exactly this with the grace time (``grace_s``, 1 s) and the counted-id
-memory (``count_memory_s``, forever) as parameters, and adds three robustness options, each off
+memory (``count_memory_s``, forever) as parameters, and adds robustness options, each off
 in the paper's preset and measured separately (``COUNTER_PRESETS``):
 
 * ``relink_id_switch``: the tracker gives a vehicle a new id on the line. A new id that appears in
@@ -29,6 +29,28 @@ in the paper's preset and measured separately (``COUNTER_PRESETS``):
   box in sector 2 is too far from the last one for the tracker, and it leaves the picture before
   a new track is confirmed). A sector-1 track of at least three sightings that goes missing while
   its constant-velocity prediction has reached sector 2 is counted then.
+* ``predict`` (issue 15): counting on the predicted track, on the road plane. At 2 frames/s a car
+  at 60 km/h moves 8.3 m between frames, more than the part of sector 2 the camera sees (about
+  5 m past the stop line, then the car leaves the picture), and the tracker loses it near the
+  camera, where its box moves more than its own size: the paper's rule, ``extrapolate`` (a
+  pixel prediction, slowed by perspective) and a longer sector 2 all miss it. With ``predict``
+  a sector-1 track counts, once, when its centre passes the sectors' border (within the lane)
+  between two sightings (reason ``jumped``: seen in sector 1, then past sector 2), or, lost,
+  when its constant-velocity prediction in metres passes it within ``predict_s`` of its last
+  sector-1 sighting (reason ``predicted``) — not where its last step came from beside the lane
+  (an id switch), where it moved slower than ``predict_min_speed_m_s`` towards the border (a
+  queue) or less than ``predict_min_step`` of its box size in its last step (slow for the frame
+  rate: the tracker would have kept it, so at 5 frames/s ``predict`` changes little), or where
+  a track that appeared since has come along the lane in sector 1 ahead of it
+  (the same vehicle under a new id, which counts itself). It needs the road plane
+  (``LaneSectors.px_to_road``, set by :func:`sectors_for_lane` from the camera): on sectors
+  drawn in pixels (``signalsight count --lane``) it does nothing, so ``robust`` counts a user's
+  video as before unless a ``px_to_road`` homography is given in the lanes file. Where it works
+  it replaces ``extrapolate`` (a pixel prediction that over-counts spurious short tracks at
+  5 frames/s). In ``robust`` and the ``predict`` preset; the ``paper`` preset is the paper's
+  rule. The sectors themselves are unchanged for every preset (30 m before the stop line, 8 m
+  past it): sizing sector 2 from the speed limit and the frame interval (17 m at 2 frames/s)
+  changed nothing, as the camera sees only about 5 m of it.
 
 Grace time, precisely: a sector-1 sighting at ``t1`` still allows the count when the track is next
 seen in sector 2 at ``t`` as long as the box was missing for at most ``grace_s``, i.e.
@@ -65,6 +87,7 @@ __all__ = [
     "lane_strip_px",
     "parse_lane_spec",
     "polygon_area_px2",
+    "road_homography",
     "sectors_for_lane",
 ]
 
@@ -154,6 +177,10 @@ class LaneSectors:
         sector2_px: polygon of sector 2 (entering the junction).
         direction: ``forward`` counts sector 1 -> sector 2 (the paper), ``reverse`` counts
             sector 2 -> sector 1 (a lane seen the other way round).
+        px_to_road: optional homography (3 x 3, row-major) from image pixels to metres on the
+            road plane at box-centre height (any metric frame); where known (the sectors of
+            :func:`sectors_for_lane`) the ``predict`` option extrapolates tracks in metres,
+            else in pixels (where perspective makes a vehicle approaching the camera speed up).
 
     Raises:
         ValueError: a degenerate polygon (< 3 distinct points, zero area, crossing edges,
@@ -164,12 +191,24 @@ class LaneSectors:
     sector1_px: tuple[tuple[float, float], ...]
     sector2_px: tuple[tuple[float, float], ...]
     direction: str = "forward"
+    px_to_road: tuple[tuple[float, float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         s1 = _check_polygon(f"lane {self.name!r} sector 1", self.sector1_px)
         s2 = _check_polygon(f"lane {self.name!r} sector 2", self.sector2_px)
         object.__setattr__(self, "sector1_px", s1)
         object.__setattr__(self, "sector2_px", s2)
+        if self.px_to_road is not None:
+            try:
+                h = np.asarray(self.px_to_road, dtype=np.float64)
+            except (TypeError, ValueError):
+                h = np.zeros(0)
+            if h.shape != (3, 3) or not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-15:
+                raise ValueError(
+                    f"lane {self.name!r}: px_to_road must be an invertible 3 x 3 homography, "
+                    f"got {self.px_to_road!r}"
+                )
+            object.__setattr__(self, "px_to_road", tuple(tuple(float(v) for v in row) for row in h))
         if self.direction not in DIRECTIONS:
             raise ValueError(
                 f"lane {self.name!r}: direction must be one of {DIRECTIONS}, got {self.direction!r}"
@@ -218,13 +257,25 @@ class LaneSectors:
         a, b = pts[int(np.argmin(proj))], pts[int(np.argmax(proj))]
         return (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
 
+    def to_road(self, points_px: np.ndarray) -> np.ndarray:
+        """Points ``(N, 2)`` from pixels to the road plane (metres) where ``px_to_road`` is
+        set, else unchanged."""
+        pts = np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
+        if self.px_to_road is None:
+            return pts
+        q = np.column_stack([pts, np.ones(len(pts))]) @ np.asarray(self.px_to_road).T
+        return q[:, :2] / q[:, 2:3]
+
     def to_dict(self) -> dict[str, Any]:
-        return {
+        d: dict[str, Any] = {
             "name": self.name,
             "sector1": [list(p) for p in self.sector1_px],
             "sector2": [list(p) for p in self.sector2_px],
             "direction": self.direction,
         }
+        if self.px_to_road is not None:
+            d["px_to_road"] = [list(r) for r in self.px_to_road]
+        return d
 
 
 @dataclass(frozen=True)
@@ -237,7 +288,9 @@ class Crossing:
         t_s: time of the frame in which the count happened.
         vehicles: vehicles this crossing stands for (2+ for a merged box, else 1).
         reason: ``transition`` (sector 1 -> 2), ``grace`` (after a gap in the track),
-            ``relink`` (id switch on the line) or ``predicted`` (vanished, predicted in sector 2).
+            ``relink`` (id switch on the line), ``predicted`` (vanished, predicted in sector 2,
+            or with ``predict`` past the border) or ``jumped`` (seen in sector 1, then past
+            sector 2).
         centre_px: the box centre that was counted.
     """
 
@@ -266,6 +319,14 @@ class CounterOptions:
         dedupe_s: a count within this many seconds of another whose track is (predicted) at
             the same place is one vehicle split into two tracks, and is dropped (0 = off).
         dedupe_radius: "the same place": within this many multiples of the box's larger side.
+        predict: count a sector-1 track whose centre, seen or predicted on the road plane,
+            passes the sectors' border between frames (needs ``LaneSectors.px_to_road``).
+        predict_s: how long after its last sector-1 sighting a lost track is extrapolated.
+        predict_min_speed_m_s: slowest speed towards the border (road-plane units per second)
+            at which a lost track is extrapolated.
+        predict_min_step: shortest last step, in box sizes (the box's larger side), of a lost
+            track that is extrapolated: one that moved less between frames was not lost for
+            moving too far (at 5 frames/s the losses are occlusions and spurious boxes).
     """
 
     grace_s: float = 1.0
@@ -278,6 +339,10 @@ class CounterOptions:
     extrapolate: bool = False
     dedupe_s: float = 0.0
     dedupe_radius: float = 0.75
+    predict: bool = False
+    predict_s: float = 2.0
+    predict_min_speed_m_s: float = 2.0
+    predict_min_step: float = 0.3
 
     def __post_init__(self) -> None:
         for name in (
@@ -287,6 +352,9 @@ class CounterOptions:
             "hysteresis_px",
             "dedupe_s",
             "dedupe_radius",
+            "predict_s",
+            "predict_min_speed_m_s",
+            "predict_min_step",
         ):
             value = getattr(self, name)
             if math.isnan(value) or value < 0:
@@ -306,12 +374,14 @@ COUNTER_PRESETS: dict[str, CounterOptions] = {
     "hysteresis": CounterOptions(hysteresis_px=4.0),
     "extrapolate": CounterOptions(extrapolate=True),
     "dedupe": CounterOptions(dedupe_s=1.0),
+    "predict": CounterOptions(predict=True),
     "robust": CounterOptions(
         relink_id_switch=True,
         merged_boxes=True,
         hysteresis_px=4.0,
         extrapolate=True,
         dedupe_s=1.0,
+        predict=True,
     ),
 }
 
@@ -332,6 +402,11 @@ class _Track:
     last_entry_s: float | None = None
     ever_entry: bool = False
     sightings: int = 1
+    box: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    road: np.ndarray = field(default_factory=lambda: np.zeros(2))  # centre on the road plane
+    road_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    in_lane_step: bool = False  # the last step (road_velocity) ran along the lane
+    step_px: float = 0.0  # length of the last step in pixels
 
 
 class _ExtentModel:
@@ -387,6 +462,23 @@ class LaneCounter:
         self.options = options or CounterOptions()
         self._entry = np.array(sectors.entry_px, dtype=np.float32)
         self._exit = np.array(sectors.exit_px, dtype=np.float32)
+        # ``predict`` needs the road plane: user-drawn sectors without it count as before
+        self._predicting = self.options.predict and sectors.px_to_road is not None
+        # the border on the road plane (in pixels without ``px_to_road``), for ``predict``
+        a, b = sectors.to_road(np.array(sectors.border_px()))
+        self._border_mid = (a + b) / 2.0
+        along = b - a
+        self._border_half = max(float(np.hypot(*along)) / 2.0, 1e-9)
+        self._border_t = along / (2.0 * self._border_half)
+        normal = np.array([-self._border_t[1], self._border_t[0]])
+        towards = sectors.to_road(self._exit).mean(axis=0) - sectors.to_road(self._entry).mean(
+            axis=0
+        )
+        self._border_n = normal if float(normal @ towards) >= 0 else -normal
+        if self._predicting:
+            self._road_to_px = np.linalg.inv(np.asarray(sectors.px_to_road))
+            mid = self._road_to_px @ np.array([*self._border_mid, 1.0])
+            self._front_sign = 1.0 if mid[2] > 0 else -1.0  # the sign of points in view
         self.reset()
 
     @property
@@ -446,21 +538,29 @@ class LaneCounter:
         )
         boxes = np.asarray(detections.xyxy, dtype=np.float64).reshape(-1, 4)
         centres = box_centres(detections) if len(detections) else np.zeros((0, 2))
+        roads = self.sectors.to_road(centres) if self._predicting else centres
         crossings: list[Crossing] = []
         seen: set[int] = set()
         fresh_exit: list[tuple[int, np.ndarray, np.ndarray]] = []
 
-        for tid, box, c in zip(ids.tolist(), boxes, centres, strict=True):
+        for tid, box, c, road in zip(ids.tolist(), boxes, centres, roads, strict=True):
             if tid < 0 or tid in seen:
                 continue
             seen.add(tid)
             tr = self._tracks.get(tid)
+            previous = None
             if tr is None:
-                tr = self._tracks[tid] = _Track(first_seen_s=t_s, last_seen_s=t_s, centre=c)
+                tr = self._tracks[tid] = _Track(
+                    first_seen_s=t_s, last_seen_s=t_s, centre=c, box=box, road=road
+                )
             else:
+                previous = (tr.road, tr.zone)
                 dt = t_s - tr.last_seen_s
                 if dt > 0:
                     tr.velocity_px_s = (c - tr.centre) / dt
+                    tr.road_velocity = (road - tr.road) / dt
+                    tr.in_lane_step = self._in_lane(tr.road) and self._in_lane(road)
+                    tr.step_px = float(np.hypot(*(c - tr.centre)))
                 tr.sightings += 1
             zone = self._zone(c, tr.zone)
             if zone is not None:
@@ -487,16 +587,35 @@ class LaneCounter:
                     tr.last_entry_s = None
                 elif not tr.ever_entry and opts.relink_id_switch:
                     fresh_exit.append((tid, box, c))
+            elif (
+                self._predicting
+                and previous is not None
+                and previous[1] == "entry"
+                and tr.last_entry_s is not None
+                and t_prev is not None
+                and t_prev - tr.last_entry_s <= opts.grace_s + 1e-9
+                and not self._remembered(tid, t_s)
+                and self._passes_border(previous[0], road)
+            ):
+                # seen in sector 1, now past sector 2 without a sighting in it: it jumped over
+                got = self._count(tid, t_s, box, c, "jumped")
+                if got is not None:
+                    crossings.append(got)
+                tr.last_entry_s = None
             tr.zone = zone
             tr.centre = c
+            tr.box = box
+            tr.road = road
             tr.last_seen_s = t_s
 
         if self._pending:
             crossings.extend(self._resolve_pending(seen, t_s))
         if fresh_exit:
             self._relink(fresh_exit, seen, t_s)
-        if opts.extrapolate:
+        if opts.extrapolate and not self._predicting:  # ``predict`` does it on the road plane
             crossings.extend(self._extrapolate(seen, t_s))
+        if self._predicting:
+            crossings.extend(self._predict(seen, t_s))
         self._forget(t_s)
         self._t_prev = t_s
         return crossings
@@ -533,6 +652,18 @@ class LaneCounter:
         """Whether a track counted within ``dedupe_s`` is (predicted) where ``centre`` is."""
         return self._near_counted(tid, t_s, box, centre, window_s=self.options.dedupe_s)
 
+    def _where_px(self, tr: _Track, t_s: float) -> np.ndarray:
+        """Where ``tr`` is (predicted) at ``t_s``, in pixels: at constant velocity on the road
+        plane with ``predict``, else in the image; far away where that is behind the camera."""
+        dt = t_s - tr.last_seen_s
+        if not self._predicting or dt <= 0:
+            return tr.centre + tr.velocity_px_s * dt
+        road = tr.road + tr.road_velocity * dt
+        q = self._road_to_px @ np.array([road[0], road[1], 1.0])
+        if q[2] * self._front_sign <= 1e-9:
+            return np.array([math.inf, math.inf])
+        return q[:2] / q[2]
+
     def _near_counted(
         self, tid: int, t_s: float, box: np.ndarray, centre: np.ndarray, *, window_s: float
     ) -> bool:
@@ -542,7 +673,7 @@ class LaneCounter:
             tr = self._tracks.get(other)
             if other == tid or tr is None or t_s - t_counted > window_s:
                 continue
-            where = tr.centre + tr.velocity_px_s * (t_s - tr.last_seen_s)
+            where = self._where_px(tr, t_s)
             if float(np.hypot(*(where - centre))) <= self.options.dedupe_radius * size:
                 return True
         return False
@@ -594,11 +725,18 @@ class LaneCounter:
                 self._counted[lost_id] = t0
         return out
 
-    def _lost_candidates(self, seen: set[int], t_s: float) -> list[tuple[int, _Track]]:
-        """Uncounted tracks not seen now whose sector-1 sighting is within the grace time."""
+    def _lost_candidates(
+        self, seen: set[int], t_s: float, *, min_sightings: int = 3, within_s: float | None = None
+    ) -> list[tuple[int, _Track]]:
+        """Uncounted tracks not seen now whose sector-1 sighting is within the grace time
+        (by the previous frame), or within ``within_s`` of now."""
         t_prev = self._t_prev
         if t_prev is None:
             return []
+        if within_s is None:
+            within_s, t_prev = self.options.grace_s, t_prev
+        else:
+            t_prev = t_s
         reserved = {lost_id for _, lost_id, *_ in self._pending}
         return [
             (tid, tr)
@@ -606,8 +744,8 @@ class LaneCounter:
             if tid not in seen
             and tid not in reserved
             and tr.last_entry_s is not None
-            and tr.sightings >= 3
-            and t_prev - tr.last_entry_s <= self.options.grace_s + 1e-9
+            and tr.sightings >= min_sightings
+            and t_prev - tr.last_entry_s <= within_s + 1e-9
             and not self._remembered(tid, t_s)
         ]
 
@@ -626,6 +764,67 @@ class LaneCounter:
                     out.append(got)
                 tr.last_entry_s = None
         return out
+
+    def _in_lane(self, p: np.ndarray) -> bool:
+        """Whether road point ``p`` is beside the border within the lane (its length, a
+        quarter more either side), at any distance along it."""
+        return abs(float((p - self._border_mid) @ self._border_t)) <= 1.25 * self._border_half
+
+    def _passes_border(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether a track in sector 1 at ``a`` (road plane) is past the sectors' border at
+        ``b``, having crossed it within the lane (the border's length, a quarter more either
+        side). ``a`` may lie just past the border already (kept in sector 1 by hysteresis)."""
+        da = float((a - self._border_mid) @ self._border_n)
+        db = float((b - self._border_mid) @ self._border_n)
+        if db < 0.0 or db <= da:
+            return False
+        return self._in_lane(a + (b - a) * (-da / (db - da)) if da < 0.0 else a)
+
+    def _predict(self, seen: set[int], t_s: float) -> list[Crossing]:
+        """Vanished sector-1 tracks whose constant-velocity prediction passed the border."""
+        out = []
+        opts = self.options
+        for tid, tr in self._lost_candidates(seen, t_s, min_sightings=2, within_s=opts.predict_s):
+            if tr.zone != "entry":
+                continue
+            size = max(float(tr.box[2] - tr.box[0]), float(tr.box[3] - tr.box[1]), 1.0)
+            if tr.step_px < opts.predict_min_step * size:
+                continue  # slow for the frame rate: the tracker would have kept it
+            if not tr.in_lane_step:
+                continue  # its velocity comes from beside the lane (an id switch, a turn)
+            if float(tr.road_velocity @ self._border_n) < opts.predict_min_speed_m_s:
+                continue  # (nearly) standing, or not heading for the border
+            if not self._passes_border(
+                tr.road, tr.road + tr.road_velocity * (t_s - tr.last_seen_s)
+            ):
+                continue
+            if self._taken_over(tid, tr, seen):
+                continue  # a new id in sector 1 on its way: that track counts itself
+            predicted = self._where_px(tr, t_s)
+            box = tr.box + np.tile(predicted - tr.centre, 2)
+            got = self._count(tid, t_s, box, predicted, "predicted", merged=False)
+            if got is not None:
+                out.append(got)
+            tr.last_entry_s = None
+        return out
+
+    def _taken_over(self, tid: int, tr: _Track, seen: set[int]) -> bool:
+        """Whether a track that appeared since ``tr`` vanished is in sector 1 ahead of where
+        ``tr`` was last seen, within the lane, or came that way and was counted: the same
+        vehicle under a new id, which counts itself."""
+        last = float((tr.road - self._border_mid) @ self._border_n)
+        for other in seen:
+            o = self._tracks.get(other)
+            if other == tid or o is None or not o.ever_entry:
+                continue
+            if o.zone != "entry" and other not in self._counted:
+                continue
+            if o.first_seen_s <= tr.last_seen_s + 1e-9:
+                continue  # already there when ``tr`` was: another vehicle
+            ahead = float((o.road - self._border_mid) @ self._border_n)
+            if ahead >= last and self._in_lane(o.road):
+                return True
+        return False
 
     def _forget(self, t_s: float) -> None:
         horizon = self.options.grace_s + 5.0
@@ -802,7 +1001,8 @@ def sectors_for_lane(
     junction. Both are ``lane.width_m + 2 lateral_margin_m`` wide and drawn at
     ``centre_height_m`` above the road, where a car's box centre is (half the paper's Giulia,
     1.45 m), so that box centres fall inside them; at height 0 this is
-    :func:`~signalsight.vision.camera.ground_to_pixels`.
+    :func:`~signalsight.vision.camera.ground_to_pixels`. The sectors carry the camera's pixels ->
+    road-plane homography at that height (``px_to_road``, for the ``predict`` option).
 
     Raises:
         ValueError: lengths <= 0, a lane shorter than ``upstream_m``, or sector points behind
@@ -828,7 +1028,29 @@ def sectors_for_lane(
 
     s1 = strip(-upstream_m, border_m, 7)
     s2 = strip(border_m, border_m + downstream_m, 3)
-    return LaneSectors(name or lane.name, tuple(s1), tuple(s2), direction)
+    return LaneSectors(
+        name or lane.name,
+        tuple(s1),
+        tuple(s2),
+        direction,
+        road_homography(camera, centre_height_m=centre_height_m),
+    )
+
+
+def road_homography(
+    camera: Camera, *, centre_height_m: float = 0.7
+) -> tuple[tuple[float, float, float], ...]:
+    """The homography from ``camera``'s pixels to world metres ``(x, y)`` on the plane
+    ``centre_height_m`` above the road, where box centres are (``LaneSectors.px_to_road``).
+
+    A point ``(x, y, h)`` is ``x r1 + y r2 + (h r3 + t)`` in camera coordinates, so the plane's
+    image is ``K [r1 r2 h r3 + t]``; this is its inverse.
+    """
+    rot = camera.rotation
+    rt = np.column_stack([rot[:, 0], rot[:, 1], centre_height_m * rot[:, 2] + camera.translation])
+    inv = np.linalg.inv(camera.intrinsics.matrix @ rt)
+    inv = inv / inv[2, 2] if abs(inv[2, 2]) > 1e-12 else inv
+    return tuple((float(r[0]), float(r[1]), float(r[2])) for r in inv)
 
 
 def lane_sectors_from_mapping(item: Mapping[str, Any], default_name: str) -> LaneSectors:
@@ -841,6 +1063,7 @@ def lane_sectors_from_mapping(item: Mapping[str, Any], default_name: str) -> Lan
         tuple(tuple(p) for p in item["sector1"]),
         tuple(tuple(p) for p in item["sector2"]),
         str(item.get("direction", "forward")),
+        tuple(tuple(r) for r in item["px_to_road"]) if item.get("px_to_road") else None,
     )
 
 
