@@ -125,6 +125,24 @@ def test_a_track_lost_while_moving_little_for_the_frame_rate_is_not_extrapolated
     assert run(create_counter(lane(), "predict"), steps, 5.0, half=10.0) == [(4, 1, "predicted")]
 
 
+def test_a_second_box_of_a_vehicle_that_vanishes_is_not_counted():
+    # ids 1 and 2 are two boxes of one vehicle (1 px apart along the lane); id 2 vanishes
+    # moving, id 1 drives on and counts: one count; a vehicle a car length ahead is not a twin
+    twins = [
+        [(1, 20.0, 40.0), (2, 22.0, 41.0)],
+        [(1, 20.0, 70.0), (2, 22.0, 71.0)],
+        [(1, 20.0, 90.0)],
+        [(1, 20.0, 120.0)],
+    ]
+    assert run(create_counter(lane(), "predict"), twins, 2.0) == [(3, 1, "transition")]
+    apart = [
+        [(1, 20.0, 10.0), (2, 20.0, 41.0)],
+        [(1, 20.0, 40.0), (2, 20.0, 71.0)],
+        [(1, 20.0, 60.0)],
+    ]
+    assert run(create_counter(lane(), "predict"), apart, 2.0) == [(2, 2, "predicted")]
+
+
 def test_a_new_id_in_sector1_takes_over_a_lost_track():
     # id 1 is lost, id 2 (the same vehicle, re-detected) appears behind its prediction in
     # sector 1 and counts itself on its way into sector 2: one count, not two

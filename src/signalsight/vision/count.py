@@ -40,8 +40,9 @@ in the paper's preset and measured separately (``COUNTER_PRESETS``):
   sector-1 sighting (reason ``predicted``) — not where its last step came from beside the lane
   (an id switch), where it moved slower than ``predict_min_speed_m_s`` towards the border (a
   queue) or less than ``predict_min_step`` of its box size in its last step (slow for the frame
-  rate: the tracker would have kept it, so at 5 frames/s ``predict`` changes little), or where
-  a track that appeared since has come along the lane in sector 1 ahead of it
+  rate: the tracker would have kept it, so at 5 frames/s ``predict`` changes little), where a
+  track still seen was last seen beside it at the same place along the lane (two boxes of one
+  vehicle), or where a track that appeared since has come along the lane in sector 1 ahead of it
   (the same vehicle under a new id, which counts itself). It needs the road plane
   (``LaneSectors.px_to_road``, set by :func:`sectors_for_lane` from the camera): on sectors
   drawn in pixels (``signalsight count --lane``) it does nothing, so ``robust`` counts a user's
@@ -407,6 +408,7 @@ class _Track:
     road_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
     in_lane_step: bool = False  # the last step (road_velocity) ran along the lane
     step_px: float = 0.0  # length of the last step in pixels
+    twins: frozenset[int] = frozenset()  # tracks seen with it last, at the same place
 
 
 class _ExtentModel:
@@ -608,6 +610,8 @@ class LaneCounter:
             tr.road = road
             tr.last_seen_s = t_s
 
+        if self._predicting:
+            self._find_twins(seen)
         if self._pending:
             crossings.extend(self._resolve_pending(seen, t_s))
         if fresh_exit:
@@ -765,6 +769,24 @@ class LaneCounter:
                 tr.last_entry_s = None
         return out
 
+    def _find_twins(self, seen: set[int]) -> None:
+        """Note, for each track seen in sector 1, the others seen there at the same place along
+        the lane (closer than half the border's length, half a lane width or so): two boxes of
+        one vehicle, as two cars' centres in one lane are a car length apart."""
+        near = self._border_half
+        inside = [
+            (tid, float((tr.road - self._border_mid) @ self._border_n))
+            for tid in seen
+            if (tr := self._tracks[tid]).zone == "entry" and self._in_lane(tr.road)
+        ]
+        for tid, a in inside:
+            self._tracks[tid].twins = frozenset(
+                other for other, b in inside if other != tid and abs(a - b) <= near
+            )
+        for tid in seen:
+            if self._tracks[tid].zone != "entry":
+                self._tracks[tid].twins = frozenset()
+
     def _in_lane(self, p: np.ndarray) -> bool:
         """Whether road point ``p`` is beside the border within the lane (its length, a
         quarter more either side), at any distance along it."""
@@ -800,6 +822,8 @@ class LaneCounter:
                 continue
             if self._taken_over(tid, tr, seen):
                 continue  # a new id in sector 1 on its way: that track counts itself
+            if tr.twins & seen:
+                continue  # a second box of a vehicle still tracked: that track counts it
             predicted = self._where_px(tr, t_s)
             box = tr.box + np.tile(predicted - tr.centre, 2)
             got = self._count(tid, t_s, box, predicted, "predicted", merged=False)
