@@ -1,6 +1,7 @@
 """``signalsight detect``: JSON shape, annotated copies, and bad input as one line with exit 2."""
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -112,36 +113,8 @@ def test_bgsub_on_a_video(video, capsys):
     check_shape(body, video, "bgsub", 320, 180)
 
 
-TINY_CFG = """[net]
-width=64
-height=64
-channels=3
-
-[convolutional]
-batch_normalize=1
-filters=4
-size=3
-stride=1
-pad=1
-activation=leaky
-
-[maxpool]
-size=32
-stride=32
-
-[convolutional]
-size=1
-stride=1
-pad=1
-filters=21
-activation=linear
-
-[yolo]
-mask=0,1,2
-anchors=16,16, 24,24, 48,48
-classes=2
-num=3
-"""
+# a 64x64 net: conv (BN) -> maxpool to a 2x2 grid -> 1x1 conv, 3 anchors x (5 + 2 classes)
+TINY_CFG = (Path(__file__).parent / "data" / "tiny_yolo.cfg").read_text()
 
 
 def test_darknet_through_detector_options(photo, tmp_path, capsys):

@@ -2,6 +2,7 @@
 bundled detector's NMS through ``sv.Detections.with_nms`` (no deprecation warnings)."""
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,36 +103,8 @@ def test_config_defaults_and_validation(tmp_path):
 
 # --- end to end through the darknet and onnx backends, with planted outputs --------------------
 
-TINY_CFG = """[net]
-width=64
-height=64
-channels=3
-
-[convolutional]
-batch_normalize=1
-filters=4
-size=3
-stride=1
-pad=1
-activation=leaky
-
-[maxpool]
-size=32
-stride=32
-
-[convolutional]
-size=1
-stride=1
-pad=1
-filters=21
-activation=linear
-
-[yolo]
-mask=0,1,2
-anchors=16,16, 24,24, 48,48
-classes=2
-num=3
-"""
+# a 64x64 net: conv (BN) -> maxpool to a 2x2 grid -> 1x1 conv, 3 anchors x (5 + 2 classes)
+TINY_CFG = (Path(__file__).parents[1] / "data" / "tiny_yolo.cfg").read_text()
 TINY_NAMES = ["car", "truck"]
 
 

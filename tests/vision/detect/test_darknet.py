@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,36 +12,8 @@ from signalsight.vision.detect.darknet import (
 )
 
 # A 64x64 net: conv (BN) -> maxpool to a 2x2 grid -> 1x1 conv with 3 anchors x (5 + 2 classes)
-TINY_CFG = """[net]
-width=64
-height=64
-channels=3
-
-[convolutional]
-batch_normalize=1
-filters=4
-size=3
-stride=1
-pad=1
-activation=leaky
-
-[maxpool]
-size=32
-stride=32
-
-[convolutional]
-size=1
-stride=1
-pad=1
-filters=21
-activation=linear
-
-[yolo]
-mask=0,1,2
-anchors=16,16, 24,24, 48,48
-classes=2
-num=3
-"""
+# a 64x64 net: conv (BN) -> maxpool to a 2x2 grid -> 1x1 conv, 3 anchors x (5 + 2 classes)
+TINY_CFG = (Path(__file__).parents[2] / "data" / "tiny_yolo.cfg").read_text()
 NAMES = ["car", "person"]
 
 
