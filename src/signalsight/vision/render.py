@@ -869,8 +869,7 @@ class Renderer:
             lo = (np.floor(px.min(axis=1) / 4.0).astype(int) - 1).tolist()
             hi = (np.floor(px.max(axis=1) / 4.0).astype(int) + 2).tolist()
             draw = facing & (area > 8.0)  # half a pixel
-            lit = (mesh.material == HEAD) | (mesh.material == TAIL)
-            head = mesh.material == HEAD
+            lit, head = mesh.lit, mesh.head
             for j in range(len(sub)):
                 body = np.flatnonzero(draw[j] & ~mesh.decal)
                 body = body[np.argsort(-face_depth[j, body], kind="stable")]

@@ -20,6 +20,7 @@ for the simulation side.
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 from collections.abc import Sequence
@@ -91,9 +92,18 @@ class Mesh:
     centre_weights: np.ndarray
 
     @property
-    def lamp_faces(self) -> np.ndarray:
-        """Indices of head-lamp and tail-lamp faces (they glow at night)."""
-        return np.flatnonzero((self.material == HEAD) | (self.material == TAIL))
+    def lit(self) -> np.ndarray:
+        """``(F,)`` True for head- and tail-lamp faces (they glow at night)."""
+        return self._lamps[0]
+
+    @property
+    def head(self) -> np.ndarray:
+        """``(F,)`` True for head-lamp faces."""
+        return self._lamps[1]
+
+    @functools.cached_property
+    def _lamps(self) -> tuple[np.ndarray, np.ndarray]:
+        return (self.material == HEAD) | (self.material == TAIL), self.material == HEAD
 
 
 class _Builder:
