@@ -369,6 +369,9 @@ def _register_commands() -> None:
     from signalsight.experiments.compare import command as compare_cli
 
     compare_cli.register(app=app)
+    from signalsight.serve import command as serve_command
+
+    serve_command.register(app=app)
 
 
 _register_commands()

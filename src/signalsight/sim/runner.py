@@ -40,7 +40,17 @@ from signalsight.sim.wiring import Wiring, junction_summary, make_controller, ma
 if TYPE_CHECKING:
     from signalsight.sim.vision_loop import VisionLoop
 
-__all__ = ["SENSORS", "RunConfig", "RunResult", "design_greens_s", "run", "run_ring", "simulate"]
+__all__ = [
+    "SENSORS",
+    "RunConfig",
+    "RunResult",
+    "design_greens_s",
+    "prepare",
+    "run",
+    "run_ring",
+    "simulate",
+    "sumo_args",
+]
 
 
 def _cycles(transitions: list[tuple[float, int, str]], end_s: float) -> list[dict[str, Any]]:
@@ -86,9 +96,10 @@ def _vision_summary(
     }
 
 
-def _sumo_args(
+def sumo_args(
     prepared: Prepared, config: RunConfig, workdir: Path, extra: list[Path]
 ) -> list[str]:
+    """SUMO's command line for ``prepared`` (``extra``: more additional files)."""
     args = [sumo_binary("sumo"), *prepared.sumo_args]
     files = [*prepared.additional, *extra]
     if files:
@@ -117,6 +128,37 @@ def _sumo_args(
     return args
 
 
+def prepare(
+    scenario: RingScenario | NetScenario,
+    config: RunConfig,
+    *,
+    workdir: Path,
+    network: TwoRingNetwork | None = None,
+) -> Prepared:
+    """What a run of ``scenario`` under ``config`` needs (files written into ``workdir``)."""
+    if isinstance(scenario, RingScenario):
+        return prepare_ring(
+            scenario,
+            network or build_two_ring_network(workdir),
+            workdir=workdir,
+            duration_s=config.duration_s,
+            seed=config.seed,
+            qmax_veh_h=config.qmax_veh_h,
+            rules=config.rules,
+            fixed_greens_s=config.fixed_greens_s,
+            drivers=config.drivers,
+            vehicle_mix=config.vehicle_mix,
+        )
+    return prepare_net(
+        scenario,
+        qmax_veh_h=config.qmax_veh_h,
+        min_amber_s=config.min_amber_s,
+        min_all_red_s=config.min_all_red_s,
+        fixed_greens_s=config.fixed_greens_s,
+        base_rules=config.rules,
+    )
+
+
 def run(
     scenario: RingScenario | NetScenario,
     config: RunConfig,
@@ -133,28 +175,7 @@ def run(
     """
     tmp = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="signalsight-run-"))
     tmp.mkdir(parents=True, exist_ok=True)
-    if isinstance(scenario, RingScenario):
-        prepared = prepare_ring(
-            scenario,
-            network or build_two_ring_network(tmp),
-            workdir=tmp,
-            duration_s=config.duration_s,
-            seed=config.seed,
-            qmax_veh_h=config.qmax_veh_h,
-            rules=config.rules,
-            fixed_greens_s=config.fixed_greens_s,
-            drivers=config.drivers,
-            vehicle_mix=config.vehicle_mix,
-        )
-    else:
-        prepared = prepare_net(
-            scenario,
-            qmax_veh_h=config.qmax_veh_h,
-            min_amber_s=config.min_amber_s,
-            min_all_red_s=config.min_all_red_s,
-            fixed_greens_s=config.fixed_greens_s,
-            base_rules=config.rules,
-        )
+    prepared = prepare(scenario, config, workdir=tmp, network=network)
     return simulate(prepared, config, workdir=tmp, on_step=on_step)
 
 
@@ -185,7 +206,7 @@ def simulate(
     n_steps = round((prepared.end_s - prepared.begin_s) / config.step_s)
     end_s = prepared.begin_s + n_steps * config.step_s
     started = time.perf_counter()
-    sumo.start(_sumo_args(prepared, config, workdir, extra))
+    sumo.start(sumo_args(prepared, config, workdir, extra))
     passes_at_warmup: dict[str, int] | None = None
     try:
         w = Wiring(sumo, prepared, config, controller, vision, events)

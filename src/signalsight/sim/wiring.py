@@ -18,7 +18,7 @@ from signalsight.control.controllers import (
 )
 from signalsight.control.eventlog import NULL_LOG, EventLog, JsonlEventLog
 from signalsight.control.guard import GuardConfig
-from signalsight.control.health import HealthConfig, HealthMonitor
+from signalsight.control.health import CheckedMeasurements, HealthConfig, HealthMonitor
 from signalsight.control.signal import Interval, SignalSequencer
 from signalsight.control.watchdog import WatchedController
 from signalsight.sim.approach_eval import ApproachErrors
@@ -84,12 +84,17 @@ def make_controller(
     return controller, _params_of(controller), []
 
 
-def make_vision(prepared: Prepared, config: RunConfig) -> VisionLoop | None:
+def make_vision(
+    prepared: Prepared, config: RunConfig, *, queues: bool | None = None
+) -> VisionLoop | None:
+    """The cameras and vision sensor of a vision run (``None`` with the truth sensor); with
+    queue zones where the controller reads queues, or where ``queues`` says so."""
     if config.sensor != "vision":
         return None
     from signalsight.sim.vision_loop import build_vision
 
-    queues = get_controller(config.controller).needs_queues
+    if queues is None:
+        queues = get_controller(config.controller).needs_queues
     return build_vision(
         prepared.net_file,
         config.vision,
@@ -138,8 +143,11 @@ class Wiring:
         controller: Controller | None,
         vision: VisionLoop | None,
         events: EventLog,
+        *,
+        queues: bool | None = None,
     ) -> None:
         spec = get_controller(config.controller)
+        queues = spec.needs_queues if queues is None else queues
         self.sumo, self.prepared, self.config, self.events = sumo, prepared, config, events
         self.head = SumoSignalHead(sumo, prepared.tls_id)
         self.sequencer = SignalSequencer(
@@ -148,7 +156,7 @@ class Wiring:
             GuardConfig(prepared.junction, fallback_greens_s=prepared.fixed_greens_s),
             log=events,
         )
-        self.views = prepared.views if spec.needs_queues else ()
+        self.views = prepared.views if queues else ()
         # the truth sensor's cumulative totals are also the evaluation's passes per lane
         self.truth = GroundTruthSensor(sumo, prepared.lanes, self.views)
         control_sensor: Sensor = self.truth if vision is None else vision.sensor
@@ -161,7 +169,7 @@ class Wiring:
         self.vision = vision
         # evaluation only: what the cameras saw of each approach against SUMO, once a second
         self.approach_errors = (
-            ApproachErrors() if vision is not None and spec.needs_queues else None
+            ApproachErrors() if vision is not None and queues else None
         )
         self._eval_every = max(round(1.0 / config.step_s), 1)
         self.loops: dict[str, str] = {}
@@ -175,9 +183,11 @@ class Wiring:
             self.watched = WatchedController(controller, self.sequencer.guard)
             self.sequencer.start(prepared.begin_s)
 
-    def tick(self, k: int, t: float) -> None:
-        """Read, decide, apply at ``t``; then one SUMO step."""
+    def tick(self, k: int, t: float) -> CheckedMeasurements | None:
+        """Read, decide, apply at ``t``; then one SUMO step. Returns what the controller read
+        (``None`` at the first tick, before anything was counted)."""
         step = self.config.step_s
+        measured = None
         if k > 0:
             measured = self.checked.read(t)
             if measured.total:
@@ -200,6 +210,7 @@ class Wiring:
             self._watch_sumo(t + step)
         if self.vision is not None:
             self.vision.feed(t + step, self.sumo)
+        return measured
 
     def _watch_sumo(self, t: float) -> None:
         links = self.head.shown()

@@ -1,0 +1,418 @@
+"""The service's HTTP API and dashboard (FastAPI): reads for everyone on the bound address,
+writes with a bearer token, each write checked, rate-limited and logged.
+
+Under ``/api/v1/``: ``state``, ``counts``, ``events``, ``plans``, ``runs``, ``timeline``,
+``cameras``, ``cameras/{name}.jpg``, ``stream`` (server-sent events) to read; ``plan``,
+``controller``, ``fallback``, ``ack`` to write. The OpenAPI spec is at ``/openapi.json``, its
+pages at ``/docs``, the dashboard at ``/``.
+
+Auth: a write needs ``Authorization: Bearer <write token>``: no or an unknown token is 401, a
+read-only token is 403. Writes are enabled only when a write token was given (environment or
+token file, never the command line). A burst of writes past the bucket is 429 with
+``Retry-After``. A request body over :data:`MAX_BODY` bytes is 413.
+"""
+
+import asyncio
+import hmac
+import json
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import Depends, FastAPI, Header, HTTPException, Query, Request
+from fastapi import Path as PathParam
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel, ConfigDict, Field
+
+from signalsight import __version__
+from signalsight.serve.engine import LiveJunction, Refused
+
+__all__ = ["MAX_BODY", "RateLimit", "Tokens", "create_app"]
+
+MAX_BODY = 16 * 1024
+STATIC = Path(__file__).parent / "static"
+_BEARER = "Bearer "
+
+
+@dataclass(frozen=True)
+class Tokens:
+    """Who may write: write tokens; read-only tokens (a write with one is 403)."""
+
+    write: frozenset[str] = frozenset()
+    read: frozenset[str] = frozenset()
+
+    @property
+    def writes_enabled(self) -> bool:
+        return bool(self.write)
+
+    def role(self, token: str) -> str | None:
+        for role, tokens in (("write", self.write), ("read", self.read)):
+            if any(hmac.compare_digest(token, t) for t in tokens):
+                return role
+        return None
+
+
+@dataclass
+class RateLimit:
+    """A token bucket per caller: ``burst`` writes at once, then ``per_s`` a second.
+
+    >>> r = RateLimit(burst=2, per_s=1.0, clock=lambda: 0.0)
+    >>> [r.take("a") for _ in range(3)]
+    [0.0, 0.0, 1.0]
+    """
+
+    burst: int = 5
+    per_s: float = 1.0
+    clock: Any = time.monotonic
+    _buckets: dict[str, tuple[float, float]] = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def take(self, who: str) -> float:
+        """0 when ``who`` may write now (and takes a token), else the seconds to wait."""
+        with self._lock:
+            now = self.clock()
+            level, last = self._buckets.get(who, (float(self.burst), now))
+            level = min(float(self.burst), level + (now - last) * self.per_s)
+            if level >= 1.0:
+                self._buckets[who] = (level - 1.0, now)
+                return 0.0
+            self._buckets[who] = (level, now)
+            return (1.0 - level) / self.per_s
+
+
+class PlanBody(BaseModel):
+    """A fixed plan held until changed: one green per stage, in stage order."""
+
+    model_config = ConfigDict(extra="forbid")
+    greens_s: list[float] = Field(min_length=1, max_length=16, description="seconds per stage")
+
+
+class ControllerBody(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1, max_length=64, description="a controller of the registry")
+    options: dict[str, float | int | str | bool] = Field(default_factory=dict, max_length=32)
+
+
+class FallbackBody(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    reason: str = Field(default="operator request", min_length=1, max_length=200)
+
+
+class AckBody(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    event_seq: int = Field(ge=1, le=2**62, description="the event acknowledged")
+    note: str = Field(default="", max_length=500)
+
+
+class Accepted(BaseModel):
+    accepted: bool
+    model_config = ConfigDict(extra="allow")
+
+
+class _BodyLimit:
+    """Refuses request bodies over ``limit`` bytes (413) before they are read whole."""
+
+    def __init__(self, app: Any, limit: int) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope.get("headers") or [])
+        length = headers.get(b"content-length")
+        too_big = False
+        if length is not None:
+            try:
+                too_big = int(length) > self.limit
+            except ValueError:
+                too_big = True
+        if too_big:
+            await _send_json(send, 413, {"detail": f"request body over {self.limit} bytes"})
+            return
+        if length is None and scope.get("method") in ("POST", "PUT", "PATCH"):
+            # no length given (chunked): read the body here, up to the limit, then replay it
+            chunks, seen, more = [], 0, True
+            while more:
+                message = await receive()
+                if message["type"] != "http.request":
+                    return
+                chunks.append(message.get("body", b""))
+                seen += len(chunks[-1])
+                more = message.get("more_body", False)
+                if seen > self.limit:
+                    await _send_json(send, 413, {"detail": f"request body over {self.limit} bytes"})
+                    return
+            body = b"".join(chunks)
+            sent = False
+
+            async def replay() -> Any:
+                nonlocal sent
+                if not sent:
+                    sent = True
+                    return {"type": "http.request", "body": body, "more_body": False}
+                return await receive()
+
+            await self.app(scope, replay, send)
+            return
+        await self.app(scope, receive, send)
+
+
+async def _send_json(send: Any, status: int, body: dict[str, Any]) -> None:
+    data = json.dumps(body).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(data)).encode()),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": data})
+
+
+def create_app(
+    engine: LiveJunction,
+    *,
+    tokens: Tokens | None = None,
+    rate: RateLimit | None = None,
+) -> FastAPI:
+    """The API and dashboard of ``engine``."""
+    tokens = tokens or Tokens()
+    rate = rate or RateLimit()
+    app = FastAPI(
+        title="signalsight live",
+        version=__version__,
+        description="Cameras in, timing plans out: the live state, history and operator "
+        "actions of one signalised junction.",
+    )
+    jpeg_cache: dict[str, tuple[int, bytes]] = {}
+
+    def writer(request: Request, authorization: Annotated[str | None, Header()] = None) -> str:
+        """The caller of a write: its token's role must be ``write``."""
+        if not tokens.writes_enabled:
+            raise HTTPException(
+                403, "writes are disabled: start serve with SIGNALSIGHT_TOKEN or --token-file"
+            )
+        if not authorization or not authorization.startswith(_BEARER):
+            raise HTTPException(
+                401,
+                "expected 'Authorization: Bearer <token>'",
+                headers={"WWW-Authenticate": "Bearer"},
+            )
+        token = authorization[len(_BEARER) :].strip()
+        role = tokens.role(token)
+        if role is None:
+            raise HTTPException(401, "unknown token", headers={"WWW-Authenticate": "Bearer"})
+        if role != "write":
+            raise HTTPException(403, "this token may only read")
+        who = f"token:{token[:4]}…"
+        wait = rate.take(token)
+        if wait > 0:
+            raise HTTPException(
+                429,
+                f"too many writes: retry in {wait:.1f} s",
+                headers={"Retry-After": str(max(1, math.ceil(wait)))},
+            )
+        return who
+
+    Writer = Annotated[str, Depends(writer)]
+
+    @app.exception_handler(Refused)
+    async def refused(_: Request, exc: Refused) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    # -- reads ---------------------------------------------------------------------------------
+    @app.get("/api/v1/state", summary="The junction now: signal, plan, controller, health")
+    def state() -> dict[str, Any]:
+        snap = engine.snapshot
+        if not snap:
+            raise HTTPException(503, "starting: no state yet")
+        return {**snap, "writes_enabled": tokens.writes_enabled}
+
+    @app.get("/api/v1/counts", summary="Stored counts and flows per lane per interval")
+    def counts(
+        limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+        before: Annotated[int | None, Query(ge=1, le=2**62)] = None,
+    ) -> dict[str, Any]:
+        rows = engine.store.intervals(before=before, limit=limit)
+        snap = engine.snapshot
+        return {
+            "intervals": rows,
+            "current": snap.get("interval") if snap else None,
+            "next_before": rows[0]["seq"] if rows else None,
+        }
+
+    @app.get("/api/v1/events", summary="The event log, newest last, paged")
+    def events(
+        limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+        after: Annotated[int | None, Query(ge=0, le=2**62)] = None,
+        before: Annotated[int | None, Query(ge=1, le=2**62)] = None,
+    ) -> dict[str, Any]:
+        rows = engine.store.events(after=after, before=before, limit=limit)
+        return {
+            "events": rows,
+            "next_after": rows[-1]["seq"] if rows else after,
+            "next_before": rows[0]["seq"] if rows else before,
+        }
+
+    @app.get("/api/v1/plans", summary="Plans of the controllers and the operators, paged")
+    def plans(
+        limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+        before: Annotated[int | None, Query(ge=1, le=2**62)] = None,
+    ) -> dict[str, Any]:
+        rows = engine.store.plans(before=before, limit=limit)
+        return {"plans": rows, "next_before": rows[0]["seq"] if rows else None}
+
+    @app.get("/api/v1/runs", summary="Each start of the service on this database")
+    def runs() -> dict[str, Any]:
+        return {"runs": engine.store.runs(), "current": engine.run_id}
+
+    @app.get("/api/v1/timeline", summary="The signal's states over the last cycles")
+    def timeline(cycles: Annotated[int, Query(ge=1, le=50)] = 3) -> dict[str, Any]:
+        return engine.timeline(cycles)
+
+    @app.get("/api/v1/cameras", summary="The cameras and their health")
+    def cameras() -> dict[str, Any]:
+        health = engine.snapshot.get("health", {}).get("cameras", {}) if engine.snapshot else {}
+        return {"cameras": [{"name": n, **health.get(n, {})} for n in engine.site.camera_names]}
+
+    @app.get(
+        "/api/v1/cameras/{name}.jpg",
+        summary="The latest annotated frame of a camera (boxes, ids, sectors, counts)",
+        response_class=Response,
+        responses={200: {"content": {"image/jpeg": {}}}, 404: {}, 503: {}},
+    )
+    def camera_jpeg(name: Annotated[str, PathParam(max_length=64)]) -> Response:
+        if name not in engine.site.camera_names:
+            raise HTTPException(
+                404, f"no camera {name!r}: expected one of {list(engine.site.camera_names)}"
+            )
+        latest = engine.site.cameras.get(name)
+        if latest is None:
+            raise HTTPException(503, f"camera {name!r} has no frame yet")
+        cached = jpeg_cache.get(name)
+        if cached is None or cached[0] != latest.index:
+            cached = (latest.index, _jpeg(latest))
+            jpeg_cache[name] = cached
+        return Response(
+            cached[1],
+            media_type="image/jpeg",
+            headers={"X-Frame-Index": str(cached[0]), "Cache-Control": "no-store"},
+        )
+
+    @app.get(
+        "/api/v1/stream",
+        summary="Server-sent events: state (on each signal change, and each second), interval, "
+        "event; resume with Last-Event-ID or ?after=",
+        response_class=StreamingResponse,
+        responses={200: {"content": {"text/event-stream": {}}}},
+    )
+    async def stream(
+        request: Request,
+        after: Annotated[int | None, Query(ge=0, le=2**62)] = None,
+        last_event_id: Annotated[str | None, Header()] = None,
+    ) -> StreamingResponse:
+        start = after
+        if start is None and last_event_id and last_event_id.isdigit():
+            start = int(last_event_id)
+        if start is None:
+            start = engine.broadcaster.last
+
+        async def updates() -> Any:
+            seen = start
+            idle = 0.0
+            yield "retry: 2000\n\n"
+            while True:
+                if await request.is_disconnected():
+                    return
+                items = engine.broadcaster.since(seen)
+                if items and items[0][0] > seen + 1:
+                    missed = items[0][0] - seen - 1
+                    yield f"event: gap\ndata: {json.dumps({'missed': missed})}\n\n"
+                for seq, kind, data in items:
+                    text = json.dumps(data, separators=(",", ":"))
+                    yield f"id: {seq}\nevent: {kind}\ndata: {text}\n\n"
+                    seen = seq
+                if items:
+                    idle = 0.0
+                else:
+                    idle += 0.1
+                    if idle >= 15.0:
+                        idle = 0.0
+                        yield ": keep-alive\n\n"
+                await asyncio.sleep(0.1)
+
+        return StreamingResponse(
+            updates(),
+            media_type="text/event-stream",
+            headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"},
+        )
+
+    # -- writes --------------------------------------------------------------------------------
+    @app.post(
+        "/api/v1/plan",
+        summary="Hold a fixed plan (checked by the guard; 422 if unsafe)",
+        responses={401: {}, 403: {}, 422: {}, 429: {}},
+    )
+    def post_plan(body: PlanBody, who: Writer) -> Accepted:
+        return Accepted(**engine.set_plan(body.greens_s, who))
+
+    @app.post(
+        "/api/v1/controller",
+        summary="Switch the controller",
+        responses={401: {}, 403: {}, 422: {}, 429: {}},
+    )
+    def post_controller(body: ControllerBody, who: Writer) -> Accepted:
+        return Accepted(**engine.set_controller(body.name, dict(body.options), who))
+
+    @app.post(
+        "/api/v1/fallback",
+        summary="Force the guard's fallback plan",
+        responses={401: {}, 403: {}, 429: {}},
+    )
+    def post_fallback(body: FallbackBody, who: Writer) -> Accepted:
+        return Accepted(**engine.force_fallback(body.reason, who))
+
+    @app.post(
+        "/api/v1/ack",
+        summary="Acknowledge a fault (or any event) by its number",
+        responses={401: {}, 403: {}, 404: {}, 429: {}},
+    )
+    def post_ack(body: AckBody, who: Writer) -> Accepted:
+        try:
+            return Accepted(**engine.acknowledge(body.event_seq, body.note, who))
+        except LookupError as exc:
+            raise HTTPException(404, str(exc)) from None
+
+    # -- the dashboard -------------------------------------------------------------------------
+    @app.get("/", include_in_schema=False)
+    def index() -> FileResponse:
+        return FileResponse(STATIC / "index.html")
+
+    if STATIC.is_dir():
+        app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    app.add_middleware(_BodyLimit, limit=MAX_BODY)
+    return app
+
+
+def _jpeg(latest: Any) -> bytes:
+    import cv2
+
+    from signalsight.vision.video import annotate_frame
+
+    image = latest.image
+    if latest.result is not None:
+        image = annotate_frame(
+            image, latest.result.detections, latest.sectors, latest.result.totals
+        )
+    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 80])
+    if not ok:  # pragma: no cover - OpenCV always encodes a uint8 image
+        raise HTTPException(500, "could not encode the frame")
+    return bytes(data)

@@ -1,0 +1,422 @@
+"""The two kinds of site the service runs, built from the simulation's own classes.
+
+* :class:`SimulatedSite` — a SUMO junction (the paper's rings or a net): the run loop's
+  :class:`~signalsight.sim.wiring.Wiring` (SUMO head, sequencer, guard, health monitor, the
+  synthetic cameras and the vision sensor), one tick per simulation step;
+* :class:`CameraSite` — real cameras: a reader thread per camera (a video file paced at its own
+  frame rate, or a stream), the same pipeline, vision sensor, health monitor, sequencer and guard,
+  and the dry-run head.
+
+Both expose what the engine (:mod:`signalsight.serve.engine`) needs: ``open()``, ``tick(k, t)``
+returning the controller's reading, ``sequencer``, ``health``, ``watched`` (the controller behind
+its watchdog), ``make_controller(name, options)``, ``cameras`` (latest frame per camera) and
+``camera_health()``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from signalsight.control.controllers import Controller
+from signalsight.control.eventlog import EventLog
+from signalsight.control.guard import GuardConfig
+from signalsight.control.heads import DryRunSignalHead
+from signalsight.control.health import CheckedMeasurements, FrameStatus, HealthConfig, HealthMonitor
+from signalsight.control.junction import Junction
+from signalsight.control.signal import SignalSequencer
+from signalsight.control.watchdog import WatchedController
+from signalsight.serve.config import ServeConfig
+from signalsight.vision.count import LaneSectors
+from signalsight.vision.pipeline import FrameResult
+from signalsight.vision.sensor import CameraFrames, VisionConfig, VisionSensor
+
+__all__ = ["CameraSite", "LatestFrame", "SimulatedSite", "build_site"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LatestFrame:
+    """A camera's newest processed frame: what the dashboard's JPEG is drawn from."""
+
+    index: int
+    t_s: float
+    image: np.ndarray
+    result: FrameResult | None
+    sectors: tuple[LaneSectors, ...]
+
+
+def _vision_config(config: ServeConfig, width_px: int = 640, height_px: int = 360) -> VisionConfig:
+    v = dict(config.vision)
+    options = tuple(dict(v.pop("backend_options", {})).items())
+    try:
+        return VisionConfig(backend_options=options, width_px=width_px, height_px=height_px, **v)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{config.source}: [vision]: {exc}") from None
+
+
+class _SiteBase:
+    """What both sites share: the controller registry, the latest frames, the health view."""
+
+    junction: Junction
+    sequencer: SignalSequencer
+    health: HealthMonitor
+    watched: WatchedController
+    fixed_greens_s: tuple[float, ...]
+
+    def __init__(self, config: ServeConfig, events: EventLog) -> None:
+        self.config = config
+        self.events = events
+        self.cameras: dict[str, LatestFrame] = {}
+        self._sectors: dict[str, tuple[LaneSectors, ...]] = {}
+        self.controller_name = config.controller
+
+    def _on_frame(self, frames: CameraFrames, results: Mapping[str, FrameResult]) -> None:
+        for name, image in zip(frames.names, frames.images, strict=True):
+            self.cameras[name] = LatestFrame(
+                frames.index, frames.t_s, image, results.get(name), self._sectors.get(name, ())
+            )
+
+    def _context(self, name: str, options: dict[str, Any]) -> Any:
+        from signalsight.sim.controllers import ControllerContext
+
+        return ControllerContext(
+            junction=self.junction,
+            rules=self.sequencer.rules,
+            fixed_greens_s=self.fixed_greens_s,
+            demand_greens_s=self.demand_greens_s,
+            qmax_veh_h=self.config.qmax_veh_h,
+            formula="paper",
+            tick_s=self.config.step_s,
+            log=self.events,
+            options=options,
+        )
+
+    demand_greens_s: tuple[float, ...]
+
+    def make_controller(self, name: str, options: dict[str, Any]) -> Controller:
+        """A controller of ours from the registry, built for this junction.
+
+        Raises:
+            ValueError: an unknown name, SUMO's own logic, bad options.
+        """
+        from signalsight.serve.config import live_controllers
+        from signalsight.sim.controllers import get_controller
+
+        if name not in live_controllers():
+            raise ValueError(
+                f"expected a controller in {', '.join(live_controllers())}, got {name!r}"
+            )
+        spec = get_controller(name)
+        spec.check_options(options)
+        return spec.make(self._context(name, options))  # type: ignore[misc]
+
+    def use(self, controller: Controller, name: str) -> None:
+        """Hand the lights to ``controller`` (behind its watchdog and the guard)."""
+        self.watched = WatchedController(controller, self.sequencer.guard)
+        self.controller_name = name
+
+    def camera_health(self) -> dict[str, dict[str, Any]]:
+        return {
+            name: {"ok": True, "last_frame_s": f.t_s, "frames": f.index, "error": None}
+            for name, f in self.cameras.items()
+        }
+
+    def close(self) -> None:  # pragma: no cover - overridden
+        return None
+
+
+class SimulatedSite(_SiteBase):
+    """A SUMO junction run live: the batch run loop's wiring, one tick per step."""
+
+    kind = "sumo"
+
+    def __init__(self, config: ServeConfig, events: EventLog, workdir: Path) -> None:
+        super().__init__(config, events)
+        from signalsight.sim.netscenario import NetScenario
+        from signalsight.sim.run_types import RunConfig
+        from signalsight.sim.runner import prepare
+        from signalsight.sim.scenario import RingScenario
+
+        site = config.sumo
+        assert site is not None
+        if site.rings is not None:
+            from signalsight.experiments.paper import find_group
+
+            group = find_group(site.rings)
+            scenario: RingScenario | NetScenario = RingScenario(
+                group.left, group.right, label=group.group
+            )
+            fixed = config.fixed_greens_s or group.fixed_greens_s
+        else:
+            assert site.net is not None
+            scenario = NetScenario(
+                site.net, site.routes, tls_id=site.tls, begin_s=0.0, end_s=site.end_s
+            )
+            fixed = config.fixed_greens_s  # type: ignore[assignment]
+        self.run_config = RunConfig(
+            controller=config.controller,
+            duration_s=site.end_s,
+            step_s=config.step_s,
+            seed=site.seed,
+            fixed_greens_s=fixed,
+            qmax_veh_h=config.qmax_veh_h,
+            sensor="vision",
+            vision=_vision_config(config),
+            controller_options=config.controller_options,
+        )
+        self.workdir = workdir
+        self.prepared = prepare(scenario, self.run_config, workdir=workdir)
+        self.junction = self.prepared.junction
+        self.fixed_greens_s = self.prepared.fixed_greens_s
+        self.demand_greens_s = self.prepared.demand_greens_s
+        self.begin_s = self.prepared.begin_s
+        self.end_s = self.prepared.end_s
+        self.lanes = self.prepared.lanes
+        self._sumo: Any = None
+
+    def open(self) -> None:
+        from signalsight.sim.runner import sumo_args
+        from signalsight.sim.sumo import import_libsumo
+        from signalsight.sim.wiring import Wiring, make_controller, make_vision
+
+        sumo = import_libsumo()
+        controller, _, extra = make_controller(
+            self.prepared, self.run_config, self.events, self.workdir
+        )
+        vision = make_vision(self.prepared, self.run_config, queues=True)
+        assert vision is not None and controller is not None
+        sumo.start(sumo_args(self.prepared, self.run_config, self.workdir, extra))
+        self._sumo = sumo
+        self.wiring = Wiring(
+            sumo, self.prepared, self.run_config, controller, vision, self.events, queues=True
+        )
+        self.sequencer = self.wiring.sequencer
+        self.health = self.wiring.checked
+        assert self.wiring.watched is not None
+        self.watched = self.wiring.watched
+        for name, p in vision.sensor.pipeline.cameras.items():
+            self._sectors[name] = tuple(c.sectors for c in p.counters)
+        vision.sensor.on_frame = self._on_frame
+        self.camera_names = tuple(vision.sensor.pipeline.cameras)
+
+    def use(self, controller: Controller, name: str) -> None:
+        super().use(controller, name)
+        self.wiring.watched = self.watched
+
+    def tick(self, k: int, t: float) -> CheckedMeasurements | None:
+        self.wiring.watched = self.watched
+        return self.wiring.tick(k, t)
+
+    def close(self) -> None:
+        if self._sumo is not None:
+            self._sumo.close()
+            self._sumo = None
+            self.wiring.vision.close() if self.wiring.vision is not None else None
+
+
+class _Reader:
+    """One camera's frames, read in a thread and kept newest-only (a slow consumer skips)."""
+
+    def __init__(self, name: str, source: str, fps: float, speed: float) -> None:
+        self.name, self.source, self.fps, self.speed = name, source, fps, speed
+        self.latest: tuple[int, np.ndarray] | None = None
+        self.frames = 0
+        self.error: str | None = None
+        self.ended = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"camera-{name}", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _run(self) -> None:
+        from signalsight.vision.stream import FrameSource
+
+        while not self._stop.is_set():
+            try:
+                source = FrameSource(self.source, fps=self.fps, max_retries=2, backoff_s=0.5)
+                every = max(1, round(source.fps / self.fps)) if math.isfinite(source.fps) else 1
+                started = time.monotonic()
+                self.error = None
+                for frame in source:
+                    if self._stop.is_set():
+                        break
+                    if not source.stream:
+                        if frame.index % every:
+                            continue
+                        wait = started + frame.t_s / self.speed - time.monotonic()
+                        if wait > 0:
+                            self._stop.wait(wait)
+                    self.frames += 1
+                    self.latest = (self.frames, frame.image)
+                source.close()
+                if not source.stream:
+                    self.ended = True
+                    self.error = "the video file ended"
+                    return
+            except (OSError, ValueError) as exc:
+                self.error = str(exc).splitlines()[0][:200]
+                log.warning("camera %s: %s", self.name, self.error)
+                self._stop.wait(2.0)  # try again: a camera may come back
+
+
+class _FrameTimes:
+    """The vision sensor with its cameras' frame times per lane (read by the health monitor)."""
+
+    def __init__(self, sensor: VisionSensor, lane_camera: dict[str, str]) -> None:
+        self.sensor = sensor
+        self.lane_camera = lane_camera
+        self.last_frame_s: dict[str, float] = {}
+        self.name = "vision"
+
+    @property
+    def lanes(self) -> tuple[str, ...]:
+        return self.sensor.lanes
+
+    def read(self, t_s: float) -> Any:
+        return self.sensor.read(t_s)
+
+    def frame_status(self, t_s: float) -> dict[str, FrameStatus]:
+        out = {}
+        for lane, cam in self.lane_camera.items():
+            last = self.last_frame_s.get(cam)
+            out[lane] = FrameStatus(last, last)
+        return out
+
+
+class CameraSite(_SiteBase):
+    """Real cameras at a junction with the dry-run head."""
+
+    kind = "cameras"
+
+    def __init__(self, config: ServeConfig, events: EventLog, *, speed: float = 1.0) -> None:
+        super().__init__(config, events)
+        from signalsight.vision.count import create_counter
+        from signalsight.vision.detect.base import create_detector
+        from signalsight.vision.pipeline import CameraPipeline, JunctionPipeline
+        from signalsight.vision.track import create_tracker
+
+        assert config.junction is not None
+        self.junction = config.junction
+        rules = config.rules
+        self.fixed_greens_s = config.fixed_greens_s or tuple(
+            (rules.min_green_s + rules.max_green_s) / 2 for _ in self.junction.stages
+        )
+        self.demand_greens_s = self.fixed_greens_s
+        vision = _vision_config(config)
+        try:
+            detector = create_detector(vision.backend, **dict(vision.backend_options))
+        except TypeError as exc:
+            raise ValueError(f"{config.source}: [vision].backend_options: {exc}") from None
+        pipelines = {}
+        counter_lanes: dict[str, str] = {}
+        lane_camera: dict[str, str] = {}
+        for cam in config.cameras:
+            counters = [create_counter(s, vision.counter) for s in cam.lanes]
+            tracker = create_tracker(vision.tracker, fps=vision.fps)
+            pipelines[cam.name] = CameraPipeline(detector, tracker, counters, name=cam.name)
+            self._sectors[cam.name] = cam.lanes
+            for s, lane in zip(cam.lanes, cam.lane_ids, strict=True):
+                counter_lanes[s.name] = lane
+                lane_camera[lane] = cam.name
+        sensor = VisionSensor(JunctionPipeline(pipelines), counter_lanes, on_frame=self._on_frame)
+        self.sensor = sensor
+        self.timed = _FrameTimes(sensor, lane_camera)
+        self.lanes = sensor.lanes
+        self.head = DryRunSignalHead(log=events)
+        self.sequencer = SignalSequencer(
+            self.head,
+            rules,
+            GuardConfig(self.junction, fallback_greens_s=self.fixed_greens_s),
+            log=events,
+        )
+        self.health = HealthMonitor(
+            self.timed, self.lanes, HealthConfig(qmax_veh_h=config.qmax_veh_h), log=events
+        )
+        self.readers = {
+            c.name: _Reader(c.name, c.source, vision.fps, speed) for c in config.cameras
+        }
+        self._sizes = {c.name: (c.height_px, c.width_px) for c in config.cameras}
+        self._images: dict[str, np.ndarray] = {
+            c.name: np.zeros((c.height_px, c.width_px, 3), np.uint8) for c in config.cameras
+        }
+        self._seen: dict[str, int] = {}
+        self._index = 0
+        self.begin_s = 0.0
+        self.end_s = math.inf
+        self.camera_names = tuple(self.readers)
+        self.use(
+            self.make_controller(config.controller, dict(config.controller_options)),
+            config.controller,
+        )
+
+    def open(self) -> None:
+        for r in self.readers.values():
+            r.start()
+        self.sequencer.start(0.0)
+
+    def tick(self, k: int, t: float) -> CheckedMeasurements | None:
+        fresh = False
+        for name, reader in self.readers.items():
+            latest = reader.latest
+            if latest is not None and latest[0] != self._seen.get(name):
+                self._seen[name] = latest[0]
+                image = latest[1]
+                h, w = self._sizes[name]
+                if image.shape[:2] != (h, w):
+                    import cv2
+
+                    image = cv2.resize(image, (w, h))
+                self._images[name] = image
+                self.timed.last_frame_s[name] = t
+                fresh = True
+        if fresh:
+            self._index += 1
+            names = tuple(self._images)
+            self.sensor.push(
+                CameraFrames(t, self._index, names, tuple(self._images[n] for n in names))
+            )
+        measured = None
+        if k > 0:
+            measured = self.health.read(t)
+            seq = self.sequencer
+            seq.step(t, self.watched.decide(t, measured, seq.state))
+        return measured
+
+    def camera_health(self) -> dict[str, dict[str, Any]]:
+        out = {}
+        for name, r in self.readers.items():
+            f = self.cameras.get(name)
+            out[name] = {
+                "ok": r.error is None and r.latest is not None,
+                "last_frame_s": self.timed.last_frame_s.get(name),
+                "frames": r.frames,
+                "error": r.error or (None if r.latest is not None else "no frame yet"),
+                "index": None if f is None else f.index,
+            }
+        return out
+
+    def close(self) -> None:
+        for r in self.readers.values():
+            r.stop()
+
+
+def build_site(
+    config: ServeConfig, events: EventLog, workdir: Path, *, speed: float = 1.0
+) -> SimulatedSite | CameraSite:
+    if config.simulated:
+        return SimulatedSite(config, events, workdir)
+    return CameraSite(config, events, speed=speed if speed > 0 else 1.0)
