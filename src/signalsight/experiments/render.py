@@ -8,7 +8,7 @@ Writes, per camera, ``<camera>.mp4`` (H.264 through PyAV when installed, else Op
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import cv2
 import numpy as np
@@ -19,6 +19,9 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from signalsight.vision.camera import Camera, CameraIntrinsics
 from signalsight.vision.render import CONDITION_NAMES, RenderedFrame, resolve_condition
 from signalsight.vision.video import VideoWriter
+
+if TYPE_CHECKING:
+    from signalsight.sim.cameras import CameraRig
 
 __all__ = ["contact_sheet", "render_command"]
 
@@ -154,3 +157,44 @@ def render_command(
         )
     cv2.imwrite(str(out / "contact_sheet.png"), contact_sheet(tiles))
     err.print(f"wrote {out / 'contact_sheet.png'}")
+    if camera == "all":
+        path = _write_serve_config(out, network.net_file, rig, width, height)
+        err.print(f"wrote {path} (serve the videos as cameras: signalsight serve --config {path})")
+
+
+def _write_serve_config(out: Path, net_file: Path, rig: CameraRig, width: int, height: int) -> Path:
+    """A ``serve`` configuration for the rendered videos: the rings' junction, each camera's
+    video and the paper's sectors of its lane."""
+    from signalsight.serve.config import cameras_config_toml
+    from signalsight.sim.junction import read_junction
+    from signalsight.sim.network import JUNCTION_ID
+    from signalsight.vision.count import LaneSectors, sectors_for_lane
+
+    junction = read_junction(net_file, JUNCTION_ID).with_clearances(4.0, 2.0)
+    cameras = []
+    for i, cam in enumerate(rig.cameras):
+        lanes = rig.lanes_of(i)
+        margin = 0.6 if len(lanes) == 1 else 0.0
+        sectors = []
+        for lane in lanes:
+            s = sectors_for_lane(cam, lane, name=lane.lane_id, lateral_margin_m=margin)
+            clipped = LaneSectors(
+                s.name, _clip(s.sector1_px, width, height), _clip(s.sector2_px, width, height)
+            )
+            sectors.append((lane.lane_id, clipped))
+        cameras.append((cam.name, f"{cam.name}.mp4", width, height, sectors))
+    path = out / "serve.toml"
+    path.write_text(cameras_config_toml("rendered-rings", junction, cameras), encoding="utf-8")
+    return path
+
+
+def _clip(
+    polygon: tuple[tuple[float, float], ...], width: int, height: int
+) -> tuple[tuple[float, float], ...]:
+    """A convex sector cut to the image (box centres never lie outside it, so the counts are
+    the same; a configuration's sectors must lie in the image)."""
+    frame = np.array([[0, 0], [width, 0], [width, height], [0, height]], np.float32)
+    area, inside = cv2.intersectConvexConvex(np.asarray(polygon, np.float32), frame)
+    if inside is None or area <= 0:
+        raise ValueError(f"a sector lies wholly outside the {width}x{height} image")
+    return tuple((round(float(x), 1), round(float(y), 1)) for x, y in inside.reshape(-1, 2))

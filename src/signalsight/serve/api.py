@@ -318,6 +318,7 @@ def create_app(
         request: Request,
         after: Annotated[int | None, Query(ge=0, le=2**62)] = None,
         last_event_id: Annotated[str | None, Header()] = None,
+        max_events: Annotated[int | None, Query(ge=1, le=1_000_000)] = None,
     ) -> StreamingResponse:
         start = after
         if start is None and last_event_id and last_event_id.isdigit():
@@ -328,6 +329,7 @@ def create_app(
         async def updates() -> Any:
             seen = start
             idle = 0.0
+            sent = 0
             yield "retry: 2000\n\n"
             while True:
                 if await request.is_disconnected():
@@ -340,6 +342,9 @@ def create_app(
                     text = json.dumps(data, separators=(",", ":"))
                     yield f"id: {seq}\nevent: {kind}\ndata: {text}\n\n"
                     seen = seq
+                    sent += 1
+                    if max_events is not None and sent >= max_events:
+                        return
                 if items:
                     idle = 0.0
                 else:

@@ -239,6 +239,38 @@ class _Reader:
     def start(self) -> None:
         self._thread.start()
 
+    # -- lockstep (a file at speed 0): the engine pulls frames up to its control time -----------
+    def open_sync(self) -> None:
+        from signalsight.vision.stream import FrameSource
+
+        try:
+            self._source: Any = FrameSource(self.source, fps=self.fps)
+            self._every = max(1, round(self._source.fps / self.fps))
+            self._iter: Any = iter(self._source)
+            self._pending: Any = None
+        except (OSError, ValueError) as exc:
+            self.error = str(exc).splitlines()[0][:200]
+            self._iter = None
+
+    def pull(self, t_s: float) -> None:
+        """Take the frames of the file up to ``t_s`` (the newest is kept)."""
+        while self._iter is not None:
+            frame = self._pending
+            if frame is None:
+                frame = next(self._iter, None)
+                if frame is None:
+                    self._iter = None
+                    self.ended = True
+                    self.error = "the video file ended"
+                    return
+            if frame.t_s > t_s + 1e-9:
+                self._pending = frame
+                return
+            self._pending = None
+            if frame.index % self._every == 0:
+                self.frames += 1
+                self.latest = (self.frames, frame.image)
+
     def stop(self) -> None:
         self._stop.set()
 
@@ -304,6 +336,9 @@ class CameraSite(_SiteBase):
 
     def __init__(self, config: ServeConfig, events: EventLog, *, speed: float = 1.0) -> None:
         super().__init__(config, events)
+        # speed 0: video files are read in lockstep with the control clock, as fast as it goes
+        self._lockstep = speed == 0
+        self._sync: list[_Reader] = []
         from signalsight.vision.count import create_counter
         from signalsight.vision.detect.base import create_detector
         from signalsight.vision.pipeline import CameraPipeline, JunctionPipeline
@@ -347,7 +382,7 @@ class CameraSite(_SiteBase):
             self.timed, self.lanes, HealthConfig(qmax_veh_h=config.qmax_veh_h), log=events
         )
         self.readers = {
-            c.name: _Reader(c.name, c.source, vision.fps, speed) for c in config.cameras
+            c.name: _Reader(c.name, c.source, vision.fps, speed or 1.0) for c in config.cameras
         }
         self._sizes = {c.name: (c.height_px, c.width_px) for c in config.cameras}
         self._images: dict[str, np.ndarray] = {
@@ -364,12 +399,20 @@ class CameraSite(_SiteBase):
         )
 
     def open(self) -> None:
+        from signalsight.vision.stream import is_stream
+
         for r in self.readers.values():
-            r.start()
+            if self._lockstep and not is_stream(r.source):
+                r.open_sync()
+                self._sync.append(r)
+            else:
+                r.start()
         self.sequencer.start(0.0)
 
     def tick(self, k: int, t: float) -> CheckedMeasurements | None:
         fresh = False
+        for reader in self._sync:
+            reader.pull(t)
         for name, reader in self.readers.items():
             latest = reader.latest
             if latest is not None and latest[0] != self._seen.get(name):
@@ -419,4 +462,4 @@ def build_site(
 ) -> SimulatedSite | CameraSite:
     if config.simulated:
         return SimulatedSite(config, events, workdir)
-    return CameraSite(config, events, speed=speed if speed > 0 else 1.0)
+    return CameraSite(config, events, speed=speed)
