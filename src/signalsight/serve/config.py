@@ -159,8 +159,12 @@ def _explicit_junction(
             f"got {stages!r}"
         )
     n = len(stages[0])
-    links = table.get("links", [""] * n)
-    if not isinstance(links, list) or len(links) != n or not all(isinstance(x, str) for x in links):
+    links = table.get("links")
+    if (
+        not isinstance(links, list)
+        or len(links) != n
+        or not all(isinstance(x, str) and x for x in links)
+    ):
         raise ConfigError(
             f"{where}.links: expected {n} approach lane ids (one per link), got {links!r}"
         )

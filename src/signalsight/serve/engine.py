@@ -369,7 +369,11 @@ class LiveJunction:
                 if s.interval is not Interval.GREEN
                 else None,
             },
-            "controller": {"name": site.controller_name, "kind": spec_kind},
+            "controller": {
+                "name": site.controller_name,
+                "kind": spec_kind,
+                "mode": getattr(getattr(site.watched, "controller", None), "mode", None),
+            },
             "plan": {
                 "current_greens_s": current,
                 "next_greens_s": nxt,
