@@ -263,6 +263,9 @@ class LiveJunction:
         if isinstance(history, list) and len(history) > 2 * KEEP_PLANS:
             del history[:-KEEP_PLANS]
             self._plans_seen = len(history)
+        changes = getattr(inner, "mode_changes", None)
+        if isinstance(changes, list) and len(changes) > 2 * KEEP_PLANS:
+            del changes[:-KEEP_PLANS]
         headways = getattr(inner, "headways_s", None)
         if isinstance(headways, list) and len(headways) > 400:
             del headways[:-200]
@@ -397,9 +400,9 @@ class LiveJunction:
     def timeline(self, cycles: int = 3) -> dict[str, Any]:
         """The signal's states over the last ``cycles`` cycles (a cycle starts at stage 0's
         green), oldest first."""
-        with self.lock:
-            tr = list(self.site.sequencer.transitions)
-            t_now = self.t_s
+        # no lock: a slice copy of a list is atomic, so a tick in progress is not waited for
+        tr = self.site.sequencer.transitions[:]
+        t_now = self.t_s
         starts = [
             i for i, x in enumerate(tr) if x.state.stage == 0 and x.state.interval is Interval.GREEN
         ]
