@@ -203,37 +203,11 @@ class SignalGuard:
         return max(latest, state.since_s + r.min_green_s)
 
     def check_plan(self, greens_s: object) -> str | None:
-        """Why a fixed plan (one green per stage, in stage order) may not run here, or ``None``.
-
-        What an operator's plan must meet before it reaches the sequencer: one finite green per
-        stage, each within min and max green, and the cycle (greens plus every stage's
-        clearance) within the max cycle.
-
-        >>> from signalsight.control.timing import TimingRules
-        >>> from signalsight.control.state import SignalState
-        >>> class Head:
-        ...     def apply(self, state: SignalState, links: str) -> None: ...
-        >>> g = SignalGuard(Head(), TimingRules())
-        >>> g.check_plan([30, 30]) is None
-        True
-        >>> g.check_plan([2, 30])
-        'green of stage 0 is 2 s, below the min green 5.0 s'
-        """
-        r = self._rules
-        n = self._junction.n_stages
-        if not isinstance(greens_s, (list, tuple)) or len(greens_s) != n:
-            return f"expected {n} greens (one per stage), got {greens_s!r}"
-        for k, g in enumerate(greens_s):
-            if isinstance(g, bool) or not isinstance(g, (int, float)) or not math.isfinite(g):
-                return f"green of stage {k} must be a finite number of seconds, got {g!r}"
-            if g < r.min_green_s - _EPS:
-                return f"green of stage {k} is {g:g} s, below the min green {r.min_green_s} s"
-            if g > r.max_green_s + _EPS:
-                return f"green of stage {k} is {g:g} s, above the max green {r.max_green_s} s"
-        cycle = sum(greens_s) + sum(s.clearance_s for s in self._junction.stages)
-        if cycle > r.max_cycle_s + _EPS:
-            return f"the plan's cycle is {cycle:g} s, above the max cycle {r.max_cycle_s} s"
-        return None
+        """Why a fixed plan may not run at this junction, or ``None`` (see
+        :meth:`TimingRules.plan_problem`): an operator's plan is checked here before it reaches
+        the sequencer."""
+        clearances = [stage.clearance_s for stage in self._junction.stages]
+        return self._rules.plan_problem(greens_s, clearances)
 
     # -- driving -------------------------------------------------------------------------------
     def start(self, t_s: float, stage: int = 0) -> SignalState:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from signalsight.traffic.webster import WebsterLimits, lost_time_s
@@ -52,3 +54,33 @@ class TimingRules:
             max_cycle_s=self.max_cycle_s,
             saturation_y=self.saturation_y,
         )
+
+    def plan_problem(self, greens_s: object, clearances_s: Sequence[float]) -> str | None:
+        """Why a fixed plan (one green per stage, in stage order) breaks these rules at a
+        junction whose stages have ``clearances_s`` (amber + all-red each), or ``None``: one
+        finite green per stage, each within min and max green, and the cycle (greens plus
+        clearances) within the max cycle.
+
+        >>> rules = TimingRules()
+        >>> rules.plan_problem([30, 30], [6, 6]) is None
+        True
+        >>> rules.plan_problem([2, 30], [6, 6])
+        'green of stage 0 is 2 s, below the min green 5.0 s'
+        >>> print(rules.plan_problem([60, 60], [6, 6]))
+        the plan's cycle is 132 s, above the max cycle 120.0 s
+        """
+        n = len(clearances_s)
+        if not isinstance(greens_s, (list, tuple)) or len(greens_s) != n:
+            return f"expected {n} greens (one per stage), got {greens_s!r}"
+        eps = 1e-6
+        for k, g in enumerate(greens_s):
+            if isinstance(g, bool) or not isinstance(g, (int, float)) or not math.isfinite(g):
+                return f"green of stage {k} must be a finite number of seconds, got {g!r}"
+            if g < self.min_green_s - eps:
+                return f"green of stage {k} is {g:g} s, below the min green {self.min_green_s} s"
+            if g > self.max_green_s + eps:
+                return f"green of stage {k} is {g:g} s, above the max green {self.max_green_s} s"
+        cycle = sum(greens_s) + sum(clearances_s)
+        if cycle > self.max_cycle_s + eps:
+            return f"the plan's cycle is {cycle:g} s, above the max cycle {self.max_cycle_s} s"
+        return None

@@ -22,7 +22,6 @@ import logging
 import math
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,7 +29,9 @@ from typing import Any
 from signalsight.control.controllers import FixedTimeController
 from signalsight.control.state import Interval
 from signalsight.serve.config import ServeConfig
+from signalsight.serve.events import Broadcaster, LiveEventLog
 from signalsight.serve.sites import CameraSite, SimulatedSite, build_site
+from signalsight.serve.snapshot import build_snapshot
 from signalsight.serve.store import Store
 
 __all__ = ["Broadcaster", "LiveEventLog", "LiveJunction", "Refused"]
@@ -43,77 +44,6 @@ KEEP_PLANS = 50
 
 class Refused(ValueError):
     """An operator action the guard or the registry refused (HTTP 422); nothing was applied."""
-
-
-class Broadcaster:
-    """The updates of the event stream, numbered, the newest ``keep`` kept for late readers.
-
-    >>> b = Broadcaster(keep=2)
-    >>> for k in range(3):
-    ...     _ = b.publish("event", {"k": k})
-    >>> [seq for seq, _, _ in b.since(0)], b.oldest
-    ([2, 3], 2)
-    """
-
-    def __init__(self, keep: int = 5000) -> None:
-        self._items: deque[tuple[int, str, dict[str, Any]]] = deque(maxlen=keep)
-        self._seq = 0
-        self._lock = threading.Lock()
-
-    def publish(self, kind: str, data: dict[str, Any]) -> int:
-        with self._lock:
-            self._seq += 1
-            self._items.append((self._seq, kind, data))
-            return self._seq
-
-    @property
-    def last(self) -> int:
-        return self._seq
-
-    @property
-    def oldest(self) -> int:
-        with self._lock:
-            return self._items[0][0] if self._items else self._seq + 1
-
-    def since(self, seq: int) -> list[tuple[int, str, dict[str, Any]]]:
-        """Updates numbered after ``seq``, oldest first."""
-        with self._lock:
-            if not self._items or self._items[-1][0] <= seq:
-                return []
-            return [item for item in self._items if item[0] > seq]
-
-
-class LiveEventLog:
-    """The :class:`~signalsight.control.eventlog.EventLog` of the service: each event into the
-    store and onto the stream. Per-tick ``count`` events are left out: counts are stored per
-    interval."""
-
-    def __init__(self, store: Store, broadcaster: Broadcaster) -> None:
-        self.store = store
-        self.broadcaster = broadcaster
-        self.run_id = 0
-
-    def write(self, kind: str, t_s: float, **fields: Any) -> None:
-        if kind == "count":
-            return
-        record = self.store.add_event(self.run_id, kind, t_s, fields)
-        self.broadcaster.publish("event", record)
-
-
-def _plan_of(controller: Any) -> tuple[list[float] | None, list[float] | None]:
-    """The controller's plan in force and its next one, where it has plans."""
-    inner = getattr(controller, "controller", controller)
-    if isinstance(inner, FixedTimeController):
-        return list(inner.greens_s), list(inner.greens_s)
-    nxt = getattr(inner, "next_greens_s", None)
-    if nxt is None:
-        return None, None
-    config = getattr(inner, "config", None)
-    current = getattr(config, "initial_greens_s", None)
-    history = getattr(inner, "history", [])
-    if history and history[-1].plan is not None:
-        current = list(history[-1].plan.greens_s)
-    return (None if current is None else list(current)), [float(g) for g in nxt]
 
 
 class LiveJunction:
@@ -333,69 +263,7 @@ class LiveJunction:
             self.broadcaster.publish("state", snap)
 
     def _build_snapshot(self) -> dict[str, Any]:
-        site = self.site
-        seq = site.sequencer
-        s = seq.state
-        guard = seq.guard
-        current, nxt = _plan_of(site.watched)
-        lanes = site.health.lane_status
-        spec_kind = _controller_kind(site.controller_name)
-        return {
-            "t_s": round(self.t_s, 3),
-            "run_id": self.run_id,
-            "mode": site.kind,
-            "speed": self.speed,
-            "behind_s": round(self.behind_s, 2),
-            "finished": self.finished,
-            "error": self.error,
-            "junction": {
-                "name": self.config.name,
-                "tls_id": site.junction.name,
-                "stages": [
-                    {
-                        "index": k,
-                        "green": st.green,
-                        "amber_s": st.amber_s,
-                        "all_red_s": st.all_red_s,
-                    }
-                    for k, st in enumerate(site.junction.stages)
-                ],
-                "lanes": list(site.lanes),
-            },
-            "signal": {
-                "stage": s.stage,
-                "interval": s.interval.value,
-                "since_s": round(s.since_s, 3),
-                "elapsed_s": round(max(self.t_s - s.since_s, 0.0), 3),
-                "links": guard.last_links,
-                "next_stage": s.target(site.junction.n_stages)
-                if s.interval is not Interval.GREEN
-                else None,
-            },
-            "controller": {
-                "name": site.controller_name,
-                "kind": spec_kind,
-                "mode": getattr(getattr(site.watched, "controller", None), "mode", None),
-            },
-            "plan": {
-                "current_greens_s": current,
-                "next_greens_s": nxt,
-                "source": "operator" if self.operator_plan is not None else "controller",
-            },
-            "fallback": guard.in_fallback,
-            "guard": {"refusals": len(guard.refusals), "faults": len(guard.faults)},
-            "health": {
-                "lanes": {
-                    lane: {"healthy": h.healthy, "faults": sorted(h.faults), "since_s": h.since_s}
-                    for lane, h in lanes.items()
-                },
-                "cameras": site.camera_health(),
-            },
-            "queues_veh": dict(self._queues),
-            "counts_since_start": dict(self._totals),
-            "interval": {"start_s": round(self._interval_start, 3), "counts": dict(self._interval)},
-            "cameras": list(site.camera_names),
-        }
+        return build_snapshot(self)
 
     def timeline(self, cycles: int = 3) -> dict[str, Any]:
         """The signal's states over the last ``cycles`` cycles (a cycle starts at stage 0's
@@ -497,12 +365,3 @@ class LiveJunction:
                 note=note,
             )
             return {"accepted": True, "event_seq": event_seq}
-
-
-def _controller_kind(name: str) -> str:
-    from signalsight.sim.controllers import get_controller
-
-    try:
-        return get_controller(name).kind
-    except ValueError:
-        return "?"

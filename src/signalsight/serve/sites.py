@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,11 +28,12 @@ from signalsight.control.controllers import Controller
 from signalsight.control.eventlog import EventLog
 from signalsight.control.guard import GuardConfig
 from signalsight.control.heads import DryRunSignalHead
-from signalsight.control.health import CheckedMeasurements, FrameStatus, HealthConfig, HealthMonitor
+from signalsight.control.health import CheckedMeasurements, HealthConfig, HealthMonitor
 from signalsight.control.junction import Junction
 from signalsight.control.signal import SignalSequencer
 from signalsight.control.watchdog import WatchedController
 from signalsight.serve.config import ServeConfig
+from signalsight.serve.readers import CameraReader, FrameTimes
 from signalsight.vision.count import LaneSectors
 from signalsight.vision.pipeline import FrameResult
 from signalsight.vision.sensor import CameraFrames, VisionConfig, VisionSensor
@@ -224,111 +223,6 @@ class SimulatedSite(_SiteBase):
             self.wiring.vision.close() if self.wiring.vision is not None else None
 
 
-class _Reader:
-    """One camera's frames, read in a thread and kept newest-only (a slow consumer skips)."""
-
-    def __init__(self, name: str, source: str, fps: float, speed: float) -> None:
-        self.name, self.source, self.fps, self.speed = name, source, fps, speed
-        self.latest: tuple[int, np.ndarray] | None = None
-        self.frames = 0
-        self.error: str | None = None
-        self.ended = False
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name=f"camera-{name}", daemon=True)
-
-    def start(self) -> None:
-        self._thread.start()
-
-    # -- lockstep (a file at speed 0): the engine pulls frames up to its control time -----------
-    def open_sync(self) -> None:
-        from signalsight.vision.stream import FrameSource
-
-        try:
-            self._source: Any = FrameSource(self.source, fps=self.fps)
-            self._every = max(1, round(self._source.fps / self.fps))
-            self._iter: Any = iter(self._source)
-            self._pending: Any = None
-        except (OSError, ValueError) as exc:
-            self.error = str(exc).splitlines()[0][:200]
-            self._iter = None
-
-    def pull(self, t_s: float) -> None:
-        """Take the frames of the file up to ``t_s`` (the newest is kept)."""
-        while self._iter is not None:
-            frame = self._pending
-            if frame is None:
-                frame = next(self._iter, None)
-                if frame is None:
-                    self._iter = None
-                    self.ended = True
-                    self.error = "the video file ended"
-                    return
-            if frame.t_s > t_s + 1e-9:
-                self._pending = frame
-                return
-            self._pending = None
-            if frame.index % self._every == 0:
-                self.frames += 1
-                self.latest = (self.frames, frame.image)
-
-    def stop(self) -> None:
-        self._stop.set()
-
-    def _run(self) -> None:
-        from signalsight.vision.stream import FrameSource
-
-        while not self._stop.is_set():
-            try:
-                source = FrameSource(self.source, fps=self.fps, max_retries=2, backoff_s=0.5)
-                every = max(1, round(source.fps / self.fps)) if math.isfinite(source.fps) else 1
-                started = time.monotonic()
-                self.error = None
-                for frame in source:
-                    if self._stop.is_set():
-                        break
-                    if not source.stream:
-                        if frame.index % every:
-                            continue
-                        wait = started + frame.t_s / self.speed - time.monotonic()
-                        if wait > 0:
-                            self._stop.wait(wait)
-                    self.frames += 1
-                    self.latest = (self.frames, frame.image)
-                source.close()
-                if not source.stream:
-                    self.ended = True
-                    self.error = "the video file ended"
-                    return
-            except (OSError, ValueError) as exc:
-                self.error = str(exc).splitlines()[0][:200]
-                log.warning("camera %s: %s", self.name, self.error)
-                self._stop.wait(2.0)  # try again: a camera may come back
-
-
-class _FrameTimes:
-    """The vision sensor with its cameras' frame times per lane (read by the health monitor)."""
-
-    def __init__(self, sensor: VisionSensor, lane_camera: dict[str, str]) -> None:
-        self.sensor = sensor
-        self.lane_camera = lane_camera
-        self.last_frame_s: dict[str, float] = {}
-        self.name = "vision"
-
-    @property
-    def lanes(self) -> tuple[str, ...]:
-        return self.sensor.lanes
-
-    def read(self, t_s: float) -> Any:
-        return self.sensor.read(t_s)
-
-    def frame_status(self, t_s: float) -> dict[str, FrameStatus]:
-        out = {}
-        for lane, cam in self.lane_camera.items():
-            last = self.last_frame_s.get(cam)
-            out[lane] = FrameStatus(last, last)
-        return out
-
-
 class CameraSite(_SiteBase):
     """Real cameras at a junction with the dry-run head."""
 
@@ -338,7 +232,7 @@ class CameraSite(_SiteBase):
         super().__init__(config, events)
         # speed 0: video files are read in lockstep with the control clock, as fast as it goes
         self._lockstep = speed == 0
-        self._sync: list[_Reader] = []
+        self._sync: list[CameraReader] = []
         from signalsight.vision.count import create_counter
         from signalsight.vision.detect.base import create_detector
         from signalsight.vision.pipeline import CameraPipeline, JunctionPipeline
@@ -369,7 +263,7 @@ class CameraSite(_SiteBase):
                 lane_camera[lane] = cam.name
         sensor = VisionSensor(JunctionPipeline(pipelines), counter_lanes, on_frame=self._on_frame)
         self.sensor = sensor
-        self.timed = _FrameTimes(sensor, lane_camera)
+        self.timed = FrameTimes(sensor, lane_camera)
         self.lanes = sensor.lanes
         self.head = DryRunSignalHead(log=events)
         self.sequencer = SignalSequencer(
@@ -382,7 +276,7 @@ class CameraSite(_SiteBase):
             self.timed, self.lanes, HealthConfig(qmax_veh_h=config.qmax_veh_h), log=events
         )
         self.readers = {
-            c.name: _Reader(c.name, c.source, vision.fps, speed or 1.0) for c in config.cameras
+            c.name: CameraReader(c.name, c.source, vision.fps, speed or 1.0) for c in config.cameras
         }
         self._sizes = {c.name: (c.height_px, c.width_px) for c in config.cameras}
         self._images: dict[str, np.ndarray] = {

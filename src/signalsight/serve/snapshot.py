@@ -1,0 +1,105 @@
+"""The snapshot of a live junction the API reads: a plain dict built after each tick."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from signalsight.control.controllers import FixedTimeController
+from signalsight.control.state import Interval
+
+if TYPE_CHECKING:
+    from signalsight.serve.engine import LiveJunction
+
+__all__ = ["build_snapshot"]
+
+
+def _plan_of(controller: Any) -> tuple[list[float] | None, list[float] | None]:
+    """The controller's plan in force and its next one, where it has plans."""
+    inner = getattr(controller, "controller", controller)
+    if isinstance(inner, FixedTimeController):
+        return list(inner.greens_s), list(inner.greens_s)
+    nxt = getattr(inner, "next_greens_s", None)
+    if nxt is None:
+        return None, None
+    config = getattr(inner, "config", None)
+    current = getattr(config, "initial_greens_s", None)
+    history = getattr(inner, "history", [])
+    if history and history[-1].plan is not None:
+        current = list(history[-1].plan.greens_s)
+    return (None if current is None else list(current)), [float(g) for g in nxt]
+
+
+def _controller_kind(name: str) -> str:
+    from signalsight.sim.controllers import get_controller
+
+    try:
+        return get_controller(name).kind
+    except ValueError:
+        return "?"
+
+
+def build_snapshot(engine: LiveJunction) -> dict[str, Any]:
+    """The state the API answers: signal, plan, controller, health, counts, cameras."""
+    site = engine.site
+    seq = site.sequencer
+    s = seq.state
+    guard = seq.guard
+    current, nxt = _plan_of(site.watched)
+    lanes = site.health.lane_status
+    spec_kind = _controller_kind(site.controller_name)
+    return {
+        "t_s": round(engine.t_s, 3),
+        "run_id": engine.run_id,
+        "mode": site.kind,
+        "speed": engine.speed,
+        "behind_s": round(engine.behind_s, 2),
+        "finished": engine.finished,
+        "error": engine.error,
+        "junction": {
+            "name": engine.config.name,
+            "tls_id": site.junction.name,
+            "stages": [
+                {
+                    "index": k,
+                    "green": st.green,
+                    "amber_s": st.amber_s,
+                    "all_red_s": st.all_red_s,
+                }
+                for k, st in enumerate(site.junction.stages)
+            ],
+            "lanes": list(site.lanes),
+        },
+        "signal": {
+            "stage": s.stage,
+            "interval": s.interval.value,
+            "since_s": round(s.since_s, 3),
+            "elapsed_s": round(max(engine.t_s - s.since_s, 0.0), 3),
+            "links": guard.last_links,
+            "next_stage": s.target(site.junction.n_stages)
+            if s.interval is not Interval.GREEN
+            else None,
+        },
+        "controller": {
+            "name": site.controller_name,
+            "kind": spec_kind,
+            "mode": getattr(getattr(site.watched, "controller", None), "mode", None),
+        },
+        "plan": {
+            "current_greens_s": current,
+            "next_greens_s": nxt,
+            "source": "operator" if engine.operator_plan is not None else "controller",
+        },
+        "fallback": guard.in_fallback,
+        "guard": {"refusals": len(guard.refusals), "faults": len(guard.faults)},
+        "health": {
+            "lanes": {
+                lane: {"healthy": h.healthy, "faults": sorted(h.faults), "since_s": h.since_s}
+                for lane, h in lanes.items()
+            },
+            "cameras": site.camera_health(),
+        },
+        "queues_veh": dict(engine._queues),
+        "counts_since_start": dict(engine._totals),
+        "interval": {"start_s": round(engine._interval_start, 3), "counts": dict(engine._interval)},
+        "cameras": list(site.camera_names),
+    }
