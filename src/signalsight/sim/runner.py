@@ -96,9 +96,7 @@ def _vision_summary(
     }
 
 
-def sumo_args(
-    prepared: Prepared, config: RunConfig, workdir: Path, extra: list[Path]
-) -> list[str]:
+def sumo_args(prepared: Prepared, config: RunConfig, workdir: Path, extra: list[Path]) -> list[str]:
     """SUMO's command line for ``prepared`` (``extra``: more additional files)."""
     args = [sumo_binary("sumo"), *prepared.sumo_args]
     files = [*prepared.additional, *extra]

@@ -168,9 +168,7 @@ class Wiring:
         )
         self.vision = vision
         # evaluation only: what the cameras saw of each approach against SUMO, once a second
-        self.approach_errors = (
-            ApproachErrors() if vision is not None and queues else None
-        )
+        self.approach_errors = ApproachErrors() if vision is not None and queues else None
         self._eval_every = max(round(1.0 / config.step_s), 1)
         self.loops: dict[str, str] = {}
         self.shown: list[tuple[float, str]] = []
