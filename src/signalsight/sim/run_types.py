@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from typing import Any
 
 from signalsight.control.timing import TimingRules
@@ -14,9 +15,17 @@ from signalsight.sim.trips import TripMetrics
 from signalsight.traffic.webster import flow_ratio
 from signalsight.vision.sensor import VisionConfig
 
-__all__ = ["SENSORS", "RunConfig", "RunResult"]
+__all__ = ["SENSORS", "RunConfig", "RunResult", "SensorKind"]
 
-SENSORS = ("truth", "vision")
+
+class SensorKind(StrEnum):
+    """What a controller reads: SUMO's ground truth, or the cameras through the vision pipeline."""
+
+    TRUTH = "truth"
+    VISION = "vision"
+
+
+SENSORS = tuple(s.value for s in SensorKind)
 
 
 @dataclass(frozen=True)
@@ -77,7 +86,7 @@ class RunConfig:
         spec = get_controller(self.controller)
         if self.sensor not in SENSORS:
             raise ValueError(f"sensor must be one of {SENSORS}, got {self.sensor!r}")
-        if self.sensor == "vision" and spec.camera_input is None:
+        if self.sensor == SensorKind.VISION and spec.camera_input is None:
             raise ValueError(
                 f"controller {self.controller!r} runs SUMO's logic on SUMO's own detectors and "
                 "cannot take camera input: use --sensor truth"

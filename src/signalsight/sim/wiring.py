@@ -26,7 +26,7 @@ from signalsight.sim.controllers import ControllerContext, get_controller
 from signalsight.sim.junction import SumoSignalHead
 from signalsight.sim.metrics import MetricsCollector
 from signalsight.sim.programs import PROGRAM_ID, write_program
-from signalsight.sim.run_types import RunConfig
+from signalsight.sim.run_types import RunConfig, SensorKind
 from signalsight.sim.sensors import GroundTruthSensor
 from signalsight.sim.setup import Prepared
 from signalsight.traffic.measurements import Sensor
@@ -89,7 +89,7 @@ def make_vision(
 ) -> VisionLoop | None:
     """The cameras and vision sensor of a vision run (``None`` with the truth sensor); with
     queue zones where the controller reads queues, or where ``queues`` says so."""
-    if config.sensor != "vision":
+    if config.sensor != SensorKind.VISION:
         return None
     from signalsight.sim.vision_loop import build_vision
 

@@ -27,6 +27,7 @@ from signalsight.experiments.compare.tuning import (
     JunctionFacts,
     candidates,
 )
+from signalsight.sim.run_types import SENSORS, SensorKind
 
 __all__ = ["Comparison", "check_request", "compare"]
 
@@ -87,8 +88,8 @@ def check_request(
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     if tune_seeds < 0:
         raise ValueError(f"--tune-seeds must be >= 0, got {tune_seeds}")
-    if sensor not in ("truth", "vision"):
-        raise ValueError(f"--sensor must be 'truth' or 'vision', got {sensor!r}")
+    if sensor not in SENSORS:
+        raise ValueError(f"--sensor must be one of {', '.join(SENSORS)}, got {sensor!r}")
     if workers < 0:
         raise ValueError(f"--workers must be >= 0, got {workers}")
 
@@ -211,7 +212,7 @@ def compare(
                     cand.greens_s,
                     duration_s,
                     "eval",
-                    vision if run_sensor == "vision" else (),
+                    vision if run_sensor == SensorKind.VISION else (),
                 )
                 for s in eval_seeds
             ]

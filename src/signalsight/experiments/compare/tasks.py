@@ -19,6 +19,7 @@ from typing import Any
 
 from signalsight import __version__
 from signalsight.experiments.compare.scenarios import ScenarioSpec
+from signalsight.sim.run_types import SensorKind
 
 __all__ = ["BEST_FIXED", "Store", "Task", "metric_of", "run_task"]
 
@@ -63,7 +64,7 @@ class Task:
             "duration_s": self.duration_s if self.spec.is_ring else None,
             "version": __version__,
         }
-        if self.vision and self.sensor == "vision":
+        if self.vision and self.sensor == SensorKind.VISION:
             body["vision"] = [list(p) for p in self.vision]
         text = json.dumps(body, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:24]
