@@ -1,12 +1,15 @@
 """Camera faults seen on real lampposts, applied to rendered frames: a seeded post-process.
 
-A :class:`FaultConfig` says which faults a camera has and how strong (all off by default); it
+This module holds :class:`Faults`, one camera's fault state and the per-frame image operations.
+A :class:`FaultConfig` says which faults a camera has and how strong (all off by default; it and
+:func:`hard_faults` live in :mod:`signalsight.vision.fault_config` and are re-exported here); it
 rides on the :class:`~signalsight.vision.render.Condition` (``condition.faults``), so a condition
-resolved once reaches every renderer. :class:`Faults` is one camera's state (seeded by the
-camera's seed, reset with the renderer): :meth:`Faults.apply` turns a clean
+resolved once reaches every renderer. :class:`Faults` is seeded by the camera's seed and reset
+with the renderer: :meth:`Faults.apply` turns a clean
 :class:`~signalsight.vision.render.RenderedFrame` into what the camera delivers, moving the ground
 truth where the picture moves (shake) and repeating it where the picture repeats (dropped and
-duplicated frames).
+duplicated frames). The fixed glare and dirt layers are built by
+:mod:`signalsight.vision.fault_layers`, the H.264 stream by :mod:`signalsight.vision.fault_codec`.
 
 The faults, in the order they act (scene, mount, optics, sensor, encoder, network):
 
@@ -35,172 +38,21 @@ The faults, in the order they act (scene, mount, optics, sensor, encoder, networ
 from __future__ import annotations
 
 import math
-import zlib
-from dataclasses import dataclass, fields, replace
-from fractions import Fraction
-from typing import TYPE_CHECKING, Any
+from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
+from signalsight.vision.fault_codec import StreamEncoder
+from signalsight.vision.fault_config import FAULT_NAMES, FaultConfig, hard_faults
+from signalsight.vision.fault_layers import dirt_layers, glare_layers, pixel_elevation
+
 if TYPE_CHECKING:
     from signalsight.vision.camera import Camera
-    from signalsight.vision.render import ObjectTruth, RenderedFrame
+    from signalsight.vision.rendered_frame import ObjectTruth, RenderedFrame
 
 __all__ = ["FAULT_NAMES", "FaultConfig", "Faults", "hard_faults"]
-
-FAULT_NAMES = ("shake", "exposure", "glare", "wet", "dirt", "blur", "lowres", "h264", "drops")
-
-
-@dataclass(frozen=True)
-class FaultConfig:
-    """Which faults one camera has, and how strong; the defaults are all off.
-
-    Attributes:
-        shake_px: peak wind-shake translation in pixels (0 = off); the roll moves the image
-            corners by about 0.4 of it.
-        shake_hz: the lamppost's sway frequency.
-        exposure_step: size of an auto-exposure step as a relative gain (0.3: the gain jumps by up
-            to +-30 %; 0 = off).
-        exposure_every_s: mean time between steps (seeded, exponential gaps).
-        exposure_settle_s: time a step takes to settle (three time constants).
-        glare: low-sun veil strength, 0-1 (0 = off).
-        wet: wet-road gloss and reflections, 0-1 (0 = off).
-        dirt: lens dirt, 0-1: the number and opacity of the blotches (0 = off).
-        blur_px: defocus, the Gaussian sigma in pixels (0 = off).
-        resolution: the camera's effective resolution as a fraction of the frame's (1 = off;
-            0.667 is a 854x480 sensor in a 1280x720 stream, 0.5 a 320x180 one in a 640x360).
-        h264_kbps: H.264 stream bitrate in kbit/s (0 = off).
-        h264_fps: the camera's stream rate: each frame gets ``h264_kbps / h264_fps`` of bits.
-        drop: fraction of frames dropped (0-1).
-        duplicate: fraction of frames delivered twice (0-1).
-        fps: frame rate assumed for the time-varying faults when the renderer is given no time.
-
-    >>> FaultConfig().active
-    ()
-    >>> FaultConfig(shake_px=2.0, h264_kbps=800).active
-    ('shake', 'h264')
-    """
-
-    shake_px: float = 0.0
-    shake_hz: float = 1.2
-    exposure_step: float = 0.0
-    exposure_every_s: float = 6.0
-    exposure_settle_s: float = 1.0
-    glare: float = 0.0
-    wet: float = 0.0
-    dirt: float = 0.0
-    blur_px: float = 0.0
-    resolution: float = 1.0
-    h264_kbps: float = 0.0
-    h264_fps: float = 15.0
-    drop: float = 0.0
-    duplicate: float = 0.0
-    fps: float = 5.0
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ValueError(
-                    f"FaultConfig.{f.name} must be a finite number >= 0, got {value!r}"
-                )
-        for name in ("glare", "wet", "dirt", "drop", "duplicate"):
-            if getattr(self, name) > 1:
-                raise ValueError(f"FaultConfig.{name} must be in [0, 1], got {getattr(self, name)}")
-        if self.drop + self.duplicate > 1:
-            raise ValueError(f"drop + duplicate must be <= 1, got {self.drop} + {self.duplicate}")
-        if not 0.05 <= self.resolution <= 1:
-            raise ValueError(f"resolution must be in [0.05, 1], got {self.resolution}")
-        for name in ("shake_hz", "exposure_every_s", "exposure_settle_s", "h264_fps", "fps"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"FaultConfig.{name} must be > 0, got {getattr(self, name)}")
-
-    @property
-    def active(self) -> tuple[str, ...]:
-        """The names (of :data:`FAULT_NAMES`) of the faults that are on, in order."""
-        on = {
-            "shake": self.shake_px > 0,
-            "exposure": self.exposure_step > 0,
-            "glare": self.glare > 0,
-            "wet": self.wet > 0,
-            "dirt": self.dirt > 0,
-            "blur": self.blur_px > 0,
-            "lowres": self.resolution < 1,
-            "h264": self.h264_kbps > 0,
-            "drops": self.drop > 0 or self.duplicate > 0,
-        }
-        return tuple(name for name in FAULT_NAMES if on[name])
-
-    def describe(self) -> str:
-        """The faults that are on, with their strengths, for labels and logs.
-
-        >>> FaultConfig(shake_px=1.5, h264_kbps=700).describe()
-        'shake 1.5 px, h264 700 kbit/s'
-        """
-        text = {
-            "shake": f"shake {self.shake_px:.1f} px",
-            "exposure": f"exposure +-{self.exposure_step:.0%}",
-            "glare": f"glare {self.glare:.2f}",
-            "wet": f"wet {self.wet:.2f}",
-            "dirt": f"dirt {self.dirt:.2f}",
-            "blur": f"blur {self.blur_px:.1f} px",
-            "lowres": f"lowres x{self.resolution:.2f}",
-            "h264": f"h264 {self.h264_kbps:.0f} kbit/s",
-            "drops": f"drop {self.drop:.0%} dup {self.duplicate:.0%}",
-        }
-        return ", ".join(text[name] for name in self.active) or "none"
-
-
-def hard_faults(seed: int, base: str) -> FaultConfig:
-    """The ``hard`` condition's faults: a seeded set of 2-4 faults with seeded strengths.
-
-    ``base`` is the light and weather they go with: glare needs the sun (day, dusk); a wet road
-    comes with rain, or after it (dusk, night); rain makes a wet road likely.
-
-    >>> hard_faults(3, "day") == hard_faults(3, "day")
-    True
-    >>> 2 <= len(hard_faults(3, "night").active) <= 5  # dirt may come with blur
-    True
-    """
-    rng = np.random.default_rng([int(seed), zlib.crc32(f"hard-faults:{base}".encode())])
-    pool = {"shake": 1.0, "exposure": 1.0, "dirt": 1.0, "lowres": 1.0, "h264": 1.0, "drops": 0.7}
-    if base in ("day", "dusk"):
-        pool["glare"] = 1.5
-    if base in ("rain", "dusk", "night"):
-        pool["wet"] = 3.0 if base == "rain" else 0.8
-    names = list(pool)
-    p = np.array([pool[n] for n in names])
-    k = int(rng.integers(2, 5))
-    picked = set(rng.choice(names, size=k, replace=False, p=p / p.sum()).tolist())
-    u = lambda lo, hi: round(float(rng.uniform(lo, hi)), 3)  # noqa: E731
-    # strengths drawn for every fault so that one fault's strength does not depend on the others
-    strengths: dict[str, Any] = {
-        "shake_px": u(0.6, 3.0),
-        "exposure_step": u(0.2, 0.45),
-        "exposure_every_s": u(3.0, 8.0),
-        "glare": u(0.4, 0.85),
-        "wet": u(0.5, 1.0),
-        "dirt": u(0.4, 1.0),
-        "blur_px": u(0.6, 1.6) if rng.random() < 0.5 else 0.0,
-        "resolution": u(0.45, 0.7),
-        "h264_kbps": round(float(rng.uniform(500, 1500)), -1),
-        "drop": u(0.02, 0.08),
-        "duplicate": u(0.02, 0.08),
-    }
-    groups = {
-        "shake": ("shake_px",),
-        "exposure": ("exposure_step", "exposure_every_s"),
-        "glare": ("glare",),
-        "wet": ("wet",),
-        "dirt": ("dirt", "blur_px"),
-        "lowres": ("resolution",),
-        "h264": ("h264_kbps",),
-        "drops": ("drop", "duplicate"),
-    }
-    chosen = {key: strengths[key] for name in picked for key in groups[name]}
-    return FaultConfig(**chosen)
-
 
 # --- one camera's fault state ---------------------------------------------------------------
 
@@ -228,10 +80,10 @@ class Faults:
         self._glare_layers: tuple[np.ndarray, np.ndarray] | None = None
         self._dirt_layers: tuple[np.ndarray, np.ndarray] | None = None
         if config.glare > 0:
-            self._glare_layers = self._build_glare()
+            self._glare_layers = glare_layers(self._shape, config.glare, self._layers_rng)
         if config.dirt > 0:
-            self._dirt_layers = self._build_dirt()
-        self._encoder: _Encoder | None = None
+            self._dirt_layers = dirt_layers(self._shape, config.dirt, self._layers_rng)
+        self._encoder: StreamEncoder | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -256,7 +108,7 @@ class Faults:
         if self.config.wet <= 0:
             return background
         h, w = self._shape
-        elevation = _pixel_elevation(self.camera)
+        elevation = pixel_elevation(self.camera)
         ground = elevation < -1e-4
         bg = background.astype(np.float32)
         sat = bg.max(axis=2) - bg.min(axis=2)
@@ -319,7 +171,7 @@ class Faults:
             self._lowres(img)
         if cfg.h264_kbps > 0:
             if self._encoder is None:
-                self._encoder = _Encoder(img.shape[1], img.shape[0], cfg)
+                self._encoder = StreamEncoder(img.shape[1], img.shape[0], cfg)
             np.copyto(img, self._encoder(img))
         out = replace(frame, objects=objects) if objects is not frame.objects else frame
         if cfg.drop > 0 or cfg.duplicate > 0:  # a copy: consumers may draw on their frames
@@ -387,63 +239,6 @@ class Faults:
         tau = cfg.exposure_settle_s / 3.0
         return 1.0 + self._gain_step * math.exp(-(t_s - self._t_step) / tau)
 
-    def _build_glare(self) -> tuple[np.ndarray, np.ndarray]:
-        """The veil's contrast multiplier and its light, both uint8 (H, W, 3)."""
-        h, w = self._shape
-        rng = self._layers_rng
-        s = self.config.glare
-        sx = float(rng.uniform(0.12, 0.88)) * w
-        sy = float(rng.uniform(-0.10, 0.02)) * h
-        ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
-        r = np.hypot(xs - sx, ys - sy) / w
-        veil = s * (0.22 + 0.78 * np.exp(-r / 0.22))  # share of the picture lost to the veil
-        veil = np.minimum(veil, 0.92)
-        colour = np.array([205.0, 230.0, 250.0], np.float32)  # warm white, BGR
-        light = veil[..., None] * colour
-        extra = np.zeros((h, w, 3), np.float32)
-        core = max(4, int(0.05 * w))
-        cv2.circle(extra, (int(sx), int(sy)), core, (255, 255, 255), -1, cv2.LINE_AA)
-        for _ in range(int(rng.integers(5, 9))):  # rays
-            ang = float(rng.uniform(0, 2 * math.pi))
-            ln = float(rng.uniform(0.15, 0.45)) * w
-            end = (int(sx + ln * math.cos(ang)), int(sy + ln * math.sin(ang)))
-            cv2.line(extra, (int(sx), int(sy)), end, (90, 100, 110), 2, cv2.LINE_AA)
-        cx, cy = w / 2.0, h / 2.0
-        for k in rng.uniform(0.5, 2.0, int(rng.integers(3, 6))):  # flare ghosts through the centre
-            gx, gy = sx + (cx - sx) * k, sy + (cy - sy) * k
-            rad = int(float(rng.uniform(0.015, 0.06)) * w)
-            tint = [(60, 90, 40), (80, 50, 90), (50, 80, 90)][int(rng.integers(3))]
-            cv2.circle(extra, (int(gx), int(gy)), max(2, rad), tint, -1, cv2.LINE_AA)
-        extra = cv2.GaussianBlur(extra, (0, 0), max(1.5, 0.006 * w)) * s
-        mult = np.clip(255.0 * (1.0 - veil), 0, 255).astype(np.uint8)
-        add = np.clip(light + extra, 0, 255).astype(np.uint8)
-        return cv2.merge([mult, mult, mult]), add
-
-    def _build_dirt(self) -> tuple[np.ndarray, np.ndarray]:
-        """Weights (uint8, H x W x 3) of the clean picture (x255) and of the smear (x128)."""
-        h, w = self._shape
-        rng = self._layers_rng
-        d = self.config.dirt
-        cover = np.zeros((h, w), np.float32)
-        gain = np.full((h, w), 1.0, np.float32)
-        scale = w / 640.0
-        for _ in range(int(4 + 14 * d)):
-            x, y = int(rng.uniform(0, w)), int(rng.uniform(0, h))
-            ax = int(rng.uniform(4, 36) * scale)
-            ay = int(ax * rng.uniform(0.5, 1.0))
-            blob = np.zeros((h, w), np.float32)
-            angle = float(rng.uniform(0, 180))
-            cv2.ellipse(blob, (x, y), (max(ax, 1), max(ay, 1)), angle, 0, 360, 1.0, -1)
-            blob = cv2.GaussianBlur(blob, (0, 0), max(2.0, 0.6 * ax))
-            opacity = float(rng.uniform(0.35, 0.85)) * (0.4 + 0.6 * d)
-            cover = np.maximum(cover, blob * opacity)
-            # most dirt darkens; some (dust, backlit) scatters light and brightens
-            g = 0.45 if rng.random() < 0.7 else 1.35
-            gain = np.where(blob * opacity > 0.05, g, gain)
-        keep = np.clip(255.0 * (1.0 - cover), 0, 255).astype(np.uint8)
-        smear = np.clip(128.0 * cover * gain, 0, 255).astype(np.uint8)
-        return cv2.merge([keep, keep, keep]), cv2.merge([smear, smear, smear])
-
     def _dirt(self, img: np.ndarray) -> None:
         assert self._dirt_layers is not None
         keep, cover = self._dirt_layers
@@ -468,7 +263,7 @@ class Faults:
     def _wet(self, img: np.ndarray, objects: tuple[ObjectTruth, ...]) -> None:
         h = self._shape[0]
         if self._paved is None:  # the background was not prepared: find the road now
-            self._paved = (_pixel_elevation(self.camera) < -1e-4).astype(np.uint8) * 255
+            self._paved = (pixel_elevation(self.camera) < -1e-4).astype(np.uint8) * 255
         paved = self._paved
         gain = 1.6 * self.config.wet
         spans = []
@@ -526,17 +321,6 @@ class Faults:
         return fade
 
 
-def _pixel_elevation(camera: Camera) -> np.ndarray:
-    """Elevation angle (radians, up positive) of each pixel's ray: (H, W)."""
-    k = camera.intrinsics
-    ys, xs = np.mgrid[0 : k.height_px, 0 : k.width_px]
-    u, v = xs.ravel() + 0.5, ys.ravel() + 0.5
-    rays = np.stack([(u - k.cx_px) / k.fx_px, (v - k.cy_px) / k.fy_px, np.ones_like(u)], 1)
-    rays = rays @ camera.rotation
-    elev = np.arctan2(rays[:, 2], np.hypot(rays[:, 0], rays[:, 1]))
-    return elev.reshape(k.height_px, k.width_px)
-
-
 def _warp_boxes(m: np.ndarray, boxes: list[tuple[int, ...]], w: int, h: int) -> list[list[int]]:
     """Boxes (rows of xyxy pairs, ends exclusive) around the given ones moved by the affine map
     ``m``, clipped to the image (an empty box where one leaves it)."""
@@ -559,79 +343,3 @@ def _warp_boxes(m: np.ndarray, boxes: list[tuple[int, ...]], w: int, h: int) -> 
     empty = (b[..., 2] <= b[..., 0]) | (b[..., 3] <= b[..., 1])
     out[empty] = 0
     return out.reshape(len(boxes), -1).astype(int).tolist()
-
-
-class _Encoder:
-    """One camera's H.264 encoder and decoder (PyAV libx264), or a JPEG stand-in without PyAV."""
-
-    def __init__(self, width: int, height: int, config: FaultConfig) -> None:
-        self.width, self.height = width, height
-        self.kbps = config.h264_kbps
-        self.stream_fps = config.h264_fps
-        self._enc: Any = None
-        self._dec: Any = None
-        self._n = 0
-        try:
-            import av
-
-            self._av = av
-            enc = av.CodecContext.create("libx264", "w")
-            enc.width, enc.height = width + width % 2, height + height % 2
-            enc.pix_fmt = "yuv420p"
-            rate = Fraction(config.h264_fps).limit_denominator(1000)
-            enc.time_base = 1 / rate
-            enc.framerate = rate
-            enc.bit_rate = int(config.h264_kbps * 1000)
-            kbps = int(config.h264_kbps)
-            # a live camera: no B-frames nor look-ahead, a 2 s GOP in delivered frames, CBR-like
-            gop = max(1, round(2.0 * config.fps))
-            enc.options = {
-                "preset": "ultrafast",  # a camera's cheap encoder: no CABAC, few modes
-                "tune": "zerolatency",
-                "x264-params": (
-                    f"keyint={gop}:min-keyint={gop}:scenecut=0:bframes=0:"
-                    f"vbv-maxrate={kbps}:vbv-bufsize={kbps}:threads=1"
-                ),
-            }
-            enc.open()
-            self._enc = enc
-            self._dec = av.CodecContext.create("h264", "r")
-            self._dec.thread_count = 1
-        except Exception:  # no PyAV, or no libx264 in its FFmpeg
-            self._enc = None
-
-    @property
-    def uses_h264(self) -> bool:
-        return self._enc is not None
-
-    def __call__(self, img: np.ndarray) -> np.ndarray:
-        if self._enc is None:
-            return self._jpeg(img)
-        h, w = img.shape[:2]
-        src = img
-        if (w, h) != (self._enc.width, self._enc.height):
-            src = cv2.copyMakeBorder(
-                img, 0, self._enc.height - h, 0, self._enc.width - w, cv2.BORDER_REPLICATE
-            )
-        vf = self._av.VideoFrame.from_ndarray(src, format="bgr24")
-        vf.pts = self._n
-        self._n += 1
-        out = None
-        for packet in self._enc.encode(vf):
-            for decoded in self._dec.decode(packet):
-                out = decoded.to_ndarray(format="bgr24")
-        if out is None:  # the encoder held the frame back (it should not, with zerolatency)
-            return img
-        return np.ascontiguousarray(out[:h, :w])
-
-    def _jpeg(self, img: np.ndarray) -> np.ndarray:
-        # the same bits per frame as the stream would give, as a JPEG quality (rough)
-        kbit_per_frame = self.kbps / self.stream_fps
-        quality = int(np.clip(kbit_per_frame * 0.5, 5, 60))
-        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
-        out = cv2.imdecode(buf, cv2.IMREAD_COLOR) if ok else None
-        return img if out is None else np.asarray(out)
-
-    def close(self) -> None:
-        self._enc = None
-        self._dec = None
