@@ -48,7 +48,7 @@ def test_state_answers_the_signal_controller_health_and_cameras(client, engine):
     assert s["mode"] == "sumo"
     assert s["signal"]["interval"] in ("green", "amber", "all_red")
     assert len(s["signal"]["links"]) == 4
-    assert s["controller"] == {"name": "smart", "kind": "paper"}
+    assert s["controller"] == {"name": "smart", "kind": "paper", "mode": "adaptive"}
     assert s["cameras"] == ["north", "south", "east", "west"]
     assert set(s["health"]["lanes"]) == set(s["junction"]["lanes"])
     assert all(c["ok"] for c in s["health"]["cameras"].values())
