@@ -1,7 +1,9 @@
-"""The fault suite of issue 8: each case is one named test; its pass criterion is its docstring.
+"""The fault suite: each case is one named test; its pass criterion is its docstring.
 
-Cases 11 (frame-rate jitter through the vision loop) and 12 (a hanging stream read and its
-watchdog) run the vision side; they are at the end.
+The two cases of the vision side (frame-rate jitter through the vision loop, a hanging stream
+read and its watchdog) are at the end. Nothing here races the wall clock: the watchdogs take a
+fake clock that only the test moves on, and a hang is a read or a decision blocked on an event
+the test sets.
 
 The junction of the non-SUMO cases is the two-ring junction: road A (stage 0) has lanes ``n`` and
 ``s`` on links 0 and 2, road B (stage 1) lanes ``e`` and ``w`` on links 1 and 3; links of different
@@ -14,11 +16,12 @@ import itertools
 import math
 import os
 import random
+import select
 import signal
 import subprocess
 import sys
 import textwrap
-import time
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -211,7 +214,7 @@ def assert_safe(run):
     assert reds and min(reds) >= RULES.all_red_s - 1e-6
 
 
-# -- 1 ---------------------------------------------------------------------------------------
+# -- random garbage counts -------------------------------------------------------------------
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -220,7 +223,7 @@ def assert_safe(run):
     p_bad=st.floats(0.0, 1.0),
     rate=st.floats(0.0, 2.0),
 )
-def test_case01_no_conflicting_greens_over_random_counts(seed, p_bad, rate):
+def test_no_conflicting_greens_over_random_counts(seed, p_bad, rate):
     """Pass: random per-lane counts — 0, NaN, ±inf, negative, huge, strings, floats, at any mix —
     through the health monitor, the Webster planner and the guard give 0 guard violations, no
     conflicting greens and full clearances on every step of the per-link trace."""
@@ -249,7 +252,7 @@ def test_case01_no_conflicting_greens_over_random_counts(seed, p_bad, rate):
     ),
     formula=st.sampled_from(["paper", "webster"]),
 )
-def test_case01_planner_rejects_or_plans_within_bounds(ratios, formula):
+def test_planner_rejects_or_plans_within_bounds(ratios, formula):
     """Pass: any ratios into the planner either raise ValueError (NaN, inf, negative) or give a
     plan whose greens are finite and within [min, max] green."""
     lim = WebsterLimits()
@@ -269,9 +272,7 @@ def test_case01_planner_rejects_or_plans_within_bounds(ratios, formula):
     max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
 @given(seed=st.integers(0, 2**16), p_bad=st.floats(0.05, 0.6))
-def test_case01_no_conflicting_greens_in_sumo_with_random_counts(
-    seed, p_bad, sumo_network, monkeypatch
-):
+def test_no_conflicting_greens_in_sumo_with_random_counts(seed, p_bad, sumo_network, monkeypatch):
     """Pass: a 3-minute SUMO run whose truth counts are randomly corrupted (garbage values) has 0
     guard violations, and every step's state as SUMO shows it (``getRedYellowGreenState``) has no
     conflicting greens and full clearances, checked against SUMO's own junction foes."""
@@ -295,7 +296,7 @@ def test_case01_no_conflicting_greens_in_sumo_with_random_counts(
     assert checker.problems == [] and checker.n_checked == len(trace) == 900
 
 
-# -- 2 ---------------------------------------------------------------------------------------
+# -- clearance on the per-link trace ---------------------------------------------------------
 
 
 def sumo_trace_run(network, scenario, controller, duration_s):
@@ -326,7 +327,7 @@ def sumo_network(tmp_path_factory):
 
 @pytest.mark.sumo
 @pytest.mark.parametrize("controller", ["fixed", "smart"])
-def test_case02_clearance_on_the_sumo_link_trace(sumo_network, controller):
+def test_clearance_on_the_sumo_link_trace(sumo_network, controller):
     """Pass: on the per-link states SUMO shows at every step of a 4-minute run, every green → red
     goes through amber ≥ 4 s, and every green starts only after each conflicting link has been red
     ≥ 2 s (computed from the trace here, independently of the guard); 0 guard violations."""
@@ -341,15 +342,15 @@ def test_case02_clearance_on_the_sumo_link_trace(sumo_network, controller):
     assert min(reds) >= 2.0 - 1e-6
 
 
-def test_case02_clearance_on_the_trace_of_a_smart_run():
+def test_clearance_on_the_trace_of_a_smart_run():
     """Pass: the same per-link clearance check on a 15-minute smart run without SUMO."""
     assert_safe(run_junction(poisson_script(BASE)))
 
 
-# -- 3 ---------------------------------------------------------------------------------------
+# -- green and cycle bounds ------------------------------------------------------------------
 
 
-def test_case03_green_and_cycle_bounds_over_10000_random_cases():
+def test_green_and_cycle_bounds_over_10000_random_cases():
     """Pass: 10 000 random plans (2–4 phases, ratios 0 … 2, random limits, both formulas) all have
     finite greens within [min, max] green, and a cycle ≤ max cycle whenever the max cycle can
     hold the minimum greens."""
@@ -370,7 +371,7 @@ def test_case03_green_and_cycle_bounds_over_10000_random_cases():
         assert math.isclose(plan.cycle_s, g.sum() + lost)
 
 
-def test_case03_served_greens_and_cycles_within_bounds():
+def test_served_greens_and_cycles_within_bounds():
     """Pass: in a 30-minute smart run with demand swinging from nothing to oversaturation, every
     served green lies in [min green, max green] (± one tick) and every cycle ≤ max cycle."""
 
@@ -387,7 +388,7 @@ def test_case03_served_greens_and_cycles_within_bounds():
     assert max(b - a for a, b in itertools.pairwise(starts)) <= RULES.max_cycle_s + 1e-6
 
 
-# -- 4 ---------------------------------------------------------------------------------------
+# -- oversaturation --------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("formula", ["paper", "webster"])
@@ -401,7 +402,7 @@ def test_case03_served_greens_and_cycles_within_bounds():
         pytest.param((5.0, 4.0), id="Y=9"),
     ],
 )
-def test_case04_oversaturation_caps_the_cycle_and_flags(ratios, formula):
+def test_oversaturation_caps_the_cycle_and_flags(ratios, formula):
     """Pass: Y ≥ 0.95 gives no exception, cycle = max cycle, ``oversaturated`` set, every green
     finite and within [min, max] green."""
     plan = plan_greens(ratios, 12.0, formula=formula, limits=RULES.webster_limits())
@@ -411,10 +412,10 @@ def test_case04_oversaturation_caps_the_cycle_and_flags(ratios, formula):
     assert plan.to_dict()["cycle_s"] == pytest.approx(120.0)
 
 
-# -- 5 ---------------------------------------------------------------------------------------
+# -- bad counts ------------------------------------------------------------------------------
 
 
-def test_case05_bad_counts_are_rejected_and_the_last_good_plan_is_used():
+def test_bad_counts_are_rejected_and_the_last_good_plan_is_used():
     """Pass: strings, non-integer floats and counts above saturation are rejected and logged;
     a window in which every lane of road A sent bad data (one lane at a time) gives no new plan,
     so the next green is the last good plan's and road A keeps its last good flow; integral
@@ -451,10 +452,10 @@ def test_case05_bad_counts_are_rejected_and_the_last_good_plan_is_used():
     assert ctl.mode == ADAPTIVE  # no road was blind at one moment: no fallback needed
 
 
-# -- 6 ---------------------------------------------------------------------------------------
+# -- camera dropout --------------------------------------------------------------------------
 
 
-def test_case06_camera_dropout_falls_back_within_a_cycle_and_resumes_after_k_windows():
+def test_camera_dropout_falls_back_within_a_cycle_and_resumes_after_k_windows():
     """Pass: road B's camera stops at 300 s for 120 s (stale limit 2 s): the fixed plan is in
     force from the next green start (≤ one max cycle after detection, no clearance cut);
     adaptive control returns only after K = 4 healthy windows once frames are back."""
@@ -485,11 +486,11 @@ def test_case06_camera_dropout_falls_back_within_a_cycle_and_resumes_after_k_win
     assert run.monitor is not None and LaneFault.STALE not in run.monitor.lane_status["e"].faults
 
 
-# -- 7 ---------------------------------------------------------------------------------------
+# -- a stuck-on detector ---------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("health", [True, False], ids=["with-health", "raw-counts"])
-def test_case07_stuck_on_detector(health):
+def test_stuck_on_detector_never_starves_the_other_road(health):
     """Pass: lane ``n`` reports a vehicle at every read (stuck on). With the health monitor it is
     flagged and excluded; without it, road A's green still ends at max green. Either way road B
     is served ≥ min green every cycle, and the guard sees 0 violations."""
@@ -509,11 +510,11 @@ def test_case07_stuck_on_detector(health):
         assert a_greens[-2] == pytest.approx(RULES.max_green_s, abs=0.5)
 
 
-# -- 8 ---------------------------------------------------------------------------------------
+# -- a dead approach -------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("dead", [("e",), ("e", "w")], ids=["one-lane", "whole-road"])
-def test_case08_dead_approach_is_flagged_and_still_served(dead):
+def test_dead_approach_is_flagged_and_still_served(dead):
     """Pass: lanes that never count while the others flow are flagged no-activity (after
     ``no_activity_s``); their road still gets ≥ min green in every cycle; a whole dead road
     sends the controller to the fixed plan."""
@@ -535,10 +536,10 @@ def test_case08_dead_approach_is_flagged_and_still_served(dead):
     assert (FIXED_PLAN in modes) == (len(dead) == 2)
 
 
-# -- 9 ---------------------------------------------------------------------------------------
+# -- a chattering detector -------------------------------------------------------------------
 
 
-def test_case09_chattering_detector_is_flagged_and_excluded_from_webster():
+def test_chattering_detector_is_flagged_and_excluded_from_webster():
     """Pass: lane ``e`` chatters (2 counts on every other read: twice saturation flow); it is
     flagged erratic, and every later plan takes road B's flow from lane ``w`` alone."""
     good = poisson_script(BASE, seed=9)
@@ -553,10 +554,10 @@ def test_case09_chattering_detector_is_flagged_and_excluded_from_webster():
         assert h.flows_veh_h[1] == pytest.approx(w_flow)
 
 
-# -- 10 --------------------------------------------------------------------------------------
+# -- clock faults ----------------------------------------------------------------------------
 
 
-def test_case10_sensor_time_stamps_do_not_change_timing_or_counts():
+def test_sensor_time_stamps_do_not_change_timing_or_counts():
     """Pass: a sensor whose own time stamps go backwards, repeat, jump ±1 h (a wall clock moved)
     gives exactly the same signal timing and the same counted total as a clean sensor."""
     good = poisson_script(BASE, seed=10)
@@ -582,7 +583,7 @@ def test_case10_sensor_time_stamps_do_not_change_timing_or_counts():
     assert any("stepped" in e["detail"] for e in broken.events.of_kind("fault"))
 
 
-def test_case10_read_times_backwards_or_repeated_never_give_negative_intervals_or_double_counts():
+def test_read_times_backwards_or_repeated_never_give_negative_intervals_or_double_counts():
     """Pass: the control loop's read times repeating and stepping back (by up to 1 h) give no
     negative interval and no count twice: the counted total equals the sensor's total."""
     rng = random.Random(10)
@@ -629,25 +630,45 @@ def test_case10_read_times_backwards_or_repeated_never_give_negative_intervals_o
     assert inner.total - sum(inner.pending.values()) == counted
 
 
-# -- 13 --------------------------------------------------------------------------------------
+# -- a failing or hanging controller ---------------------------------------------------------
+
+
+class FakeClock:
+    """A monotonic clock that moves only when told to."""
+
+    def __init__(self):
+        self.now = 1000.0
+
+    def __call__(self):
+        return self.now
 
 
 class Flaky:
-    """A controller that raises, answers nothing or hangs between two times, else fixed-time."""
+    """A controller that raises, answers nothing or hangs between two times, else fixed-time.
+
+    A hang moves ``clock`` past the watchdog's deadline and blocks until the test sets
+    ``release``: it never answers in time, however busy the machine."""
 
     name = "flaky"
 
-    def __init__(self, how, start_s, end_s):
+    def __init__(self, how, start_s, end_s, clock=None):
         self.inner = FixedTimeController((30.0, 15.0), tick_s=0.5)
         self.how, self.start_s, self.end_s = how, start_s, end_s
+        self.clock = clock
+        self.release = threading.Event()
+        self.calls_in_window = 0
+        self.hung_returned = False
 
     def decide(self, t_s, measurements, state):
         if self.start_s <= t_s < self.end_s:
+            self.calls_in_window += 1
             if self.how == "raise":
                 raise ZeroDivisionError("division by zero")
             if self.how == "none":
                 return None
-            time.sleep(0.05)  # a hang, longer than the watchdog's deadline
+            self.clock.now += 1.0  # a hang, longer than the watchdog's deadline ...
+            self.release.wait(30)  # ... that lasts until the test lets it go
+            self.hung_returned = True
         return self.inner.decide(t_s, measurements, state)
 
     def reset(self):
@@ -655,7 +676,7 @@ class Flaky:
 
 
 @pytest.mark.parametrize("how", ["raise", "none"])
-def test_case13_failing_controller_hands_over_to_the_fixed_plan(how):
+def test_failing_controller_hands_over_to_the_fixed_plan(how):
     """Pass: a controller that raises or answers nothing from 100 s to 300 s: the guard runs the
     fixed plan (greens 20/20) with full clearances — no conflicting green, no short amber or
     all-red — and gives control back once the controller answers again."""
@@ -671,30 +692,45 @@ def test_case13_failing_controller_hands_over_to_the_fixed_plan(how):
     assert not run.guard.in_fallback
 
 
-def test_case13_hanging_controller_is_caught_by_the_deadline():
-    """Pass: a controller that takes 50 ms per decision (deadline 10 ms) between 20 s and 40 s
-    never stalls the loop by more than its deadline per tick and hands over to the fixed plan."""
+def test_hanging_controller_is_caught_by_the_deadline():
+    """Pass: a controller that stops answering at 20 s (deadline 10 ms, on the watchdog's clock)
+    is a fault from that tick on, is not called again while it hangs, never stalls the loop (all
+    ticks to 99.5 s run while it still hangs) and the fixed plan takes over safely."""
     events = MemoryEventLog()
     head = LinkHead()
     seq = SignalSequencer(head, RULES, GuardConfig(JUNCTION, fallback_greens_s=FIXED), log=events)
-    watched = WatchedController(Flaky("hang", 20.0, 40.0), seq.guard, deadline_s=0.01)
+    clock = FakeClock()
+    flaky = Flaky("hang", 20.0, 40.0, clock)
+    watched = WatchedController(flaky, seq.guard, deadline_s=0.01, clock=clock)
     state = seq.start(0.0)
-    worst = 0.0
-    for k in range(1, 200):
-        t = k * 0.5
-        started = time.monotonic()
-        state = seq.step(t, watched.decide(t, Measurements(t, t - 0.5, {}), state))
-        worst = max(worst, time.monotonic() - started)
-    watched.close()
-    assert seq.guard.faults and "did not answer" in seq.guard.faults[0].reason
-    assert seq.guard.monitor.problems == []
-    assert worst < 0.045  # the 50 ms decision never blocked a tick
+    try:
+        for k in range(1, 200):
+            t = k * 0.5
+            state = seq.step(t, watched.decide(t, Measurements(t, t - 0.5, {}), state))
+        assert not flaky.hung_returned and watched.busy  # the loop never waited on the hang
+    finally:
+        flaky.release.set()
+        watched.close()
+    faults = seq.guard.faults  # one record per reason
+    assert [(f.t_s, f.reason.split(": ")[1]) for f in faults] == [
+        (20.0, "no decision within 0.01 s"),
+        (20.5, "still busy with an earlier decision (> 0.01 s)"),
+    ]
+    assert flaky.calls_in_window == 1  # not called again while it hung
+    assert seq.guard.in_fallback and seq.guard.monitor.problems == []
+    greens = [
+        (a.t_s, a.state.stage, b.t_s - a.t_s)
+        for a, b in itertools.pairwise(seq.transitions)
+        if a.state.interval is Interval.GREEN
+    ]
+    during = [(s, g) for t, s, g in greens if t > 30]
+    assert during and all(g == pytest.approx(FIXED[s], abs=0.5 + 1e-9) for s, g in during)
 
 
-# -- 14 --------------------------------------------------------------------------------------
+# -- a plan switch mid-clearance -------------------------------------------------------------
 
 
-def test_case14_plan_switch_mid_clearance_waits_for_the_phase_boundary():
+def test_plan_switch_mid_clearance_waits_for_the_phase_boundary():
     """Pass: a new plan (computed at amber start) and a fallback switch (sensor dropout starting
     mid-amber) both take effect at the next green start; the amber and all-red in progress keep
     their full 4 s and 2 s; a guard request for the next green mid-all-red is refused."""
@@ -733,32 +769,42 @@ def test_case14_plan_switch_mid_clearance_waits_for_the_phase_boundary():
     assert guard.step(16.0, guard.state).interval is Interval.GREEN
 
 
-# -- 15 --------------------------------------------------------------------------------------
+# -- a process killed mid-run ----------------------------------------------------------------
 
 
 WRITER = textwrap.dedent(
     """
-    import sys, time
+    import sys
     from signalsight.control.eventlog import JsonlEventLog
     log = JsonlEventLog(sys.argv[1])
     k = 0
     while True:
         log.write("count", k * 0.2, counts={"n": k % 3, "s": 1}, note="x" * (k % 200))
         k += 1
+        if k == 2000:  # some 200 kB written: tell the test, and keep on writing
+            print("ready", flush=True)
     """
 )
 
 
-def test_case15_killed_writer_leaves_a_readable_log(tmp_path):
+def wait_for_line(proc, timeout_s):
+    """The first line ``proc`` prints, waiting on its pipe (no polling) for at most
+    ``timeout_s``; fails the test if none comes."""
+    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    assert ready, f"the child printed nothing within {timeout_s} s"
+    line = proc.stdout.readline()
+    assert line, f"the child exited ({proc.poll()}) before it was ready"
+    return line.strip()
+
+
+def test_killed_writer_leaves_a_readable_log(tmp_path):
     """Pass: a process appending events as fast as it can is SIGKILLed mid-run; every event up
     to the last complete line reads back intact (seq 0 … n−1 without a gap), at most the one
     last line is skipped, and nothing raises."""
     path = tmp_path / "events.jsonl"
-    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path)])
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 20.0
-        while (not path.exists() or path.stat().st_size < 200_000) and time.monotonic() < deadline:
-            time.sleep(0.02)
+        assert wait_for_line(proc, 60.0) == b"ready"
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
@@ -770,27 +816,35 @@ def test_case15_killed_writer_leaves_a_readable_log(tmp_path):
 
 
 @pytest.mark.sumo
-def test_case15_killed_sumo_run_leaves_a_readable_log(tmp_path):
+def test_killed_sumo_run_leaves_a_readable_log(tmp_path):
     """Pass: ``signalsight``'s run loop with an event log, killed after its first plans, leaves a
     log whose run header, plans and counts all read back (``read_events`` does not raise)."""
     path = tmp_path / "run" / "events.jsonl"
     script = textwrap.dedent(
         f"""
+        from signalsight.control.eventlog import JsonlEventLog
         from signalsight.sim.network import build_two_ring_network
         from signalsight.sim.runner import RunConfig, run_ring
         from signalsight.sim.scenario import RingScenario
+
+        write, plans = JsonlEventLog.write, []
+
+        def write_and_tell(self, kind, t_s, **fields):
+            write(self, kind, t_s, **fields)  # flushed when it returns
+            if kind == "plan":
+                plans.append(t_s)
+                if len(plans) == 3:
+                    print("ready", flush=True)
+
+        JsonlEventLog.write = write_and_tell
         net = build_two_ring_network({str(tmp_path / "net")!r})
         run_ring(RingScenario(50, 30), net,
                  RunConfig(controller="smart", duration_s=36000.0, event_log={str(path)!r}))
         """
     )
-    proc = subprocess.Popen([sys.executable, "-c", script])
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60.0
-        while time.monotonic() < deadline:
-            if path.exists() and path.read_text().count('"kind":"plan"') >= 3:
-                break
-            time.sleep(0.1)
+        assert wait_for_line(proc, 120.0) == b"ready"  # three plans in the log
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
@@ -801,16 +855,16 @@ def test_case15_killed_sumo_run_leaves_a_readable_log(tmp_path):
     assert len(read.skipped) <= 1
 
 
-# --- cases 11 and 12: the vision side -------------------------------------------------------
+# -- the vision side: frame-rate jitter, a hanging stream read -------------------------------
 
 
 @pytest.mark.sumo
 @pytest.mark.slow
-def test_case11_frame_rate_jitter_keeps_the_greens():
+def test_frame_rate_jitter_keeps_the_greens():
     """Pass: the vision loop fed at an irregular 3-10 frames/s with bursts (seeded) chooses mean
     greens per road within ±10 % of the steady 5 frames/s run, counts within 2 % (or two vehicles)
-    of it, and no
-    guard violation (63/14 vehicles, 240 s, 0.1 s steps so that 10 frames/s is possible)."""
+    of it, and no guard violation (63/14 vehicles, 240 s, 0.1 s steps so that 10 frames/s is
+    possible)."""
     from dataclasses import replace
 
     from signalsight.sim.network import build_two_ring_network
@@ -843,16 +897,15 @@ def test_case11_frame_rate_jitter_keeps_the_greens():
         assert abs(g_jitter - g_steady) <= 0.10 * g_steady, (road, g_steady, g_jitter)
 
 
-@pytest.mark.slow
-def test_case12_hanging_stream_read_is_noticed_and_reconnected():
-    """Pass: a stream whose read blocks forever is noticed by the watchdog within 5 s (its
-    default read timeout), reopened, and the consumer keeps receiving frames; it never waits
-    on the hung read."""
-    import threading
-
+def test_hanging_stream_read_is_noticed_and_reconnected():
+    """Pass: a stream whose read blocks forever is noticed by the watchdog once the read has
+    taken its default read timeout (5 s on the source's clock), reopened, and the consumer keeps
+    receiving frames; it never waits on the hung read (which is still blocked at the end)."""
     from signalsight.vision.stream import FrameSource
 
     release = threading.Event()
+    clock = FakeClock()
+    blocked = []
 
     class Capture:
         def __init__(self, hang_at):
@@ -863,7 +916,10 @@ def test_case12_hanging_stream_read_is_noticed_and_reconnected():
 
         def read(self):
             if self.k == self.hang_at:
-                release.wait(60)
+                blocked.append(True)
+                clock.now += 5.0  # the read takes the whole timeout ...
+                release.wait(60)  # ... and then some: until the test lets it go
+                blocked.pop()
                 return False, None
             self.k += 1
             return True, np.full((4, 6, 3), self.k, np.uint8)
@@ -876,17 +932,21 @@ def test_case12_hanging_stream_read_is_noticed_and_reconnected():
 
     captures = [Capture(hang_at=2), Capture(hang_at=None)]
     source = FrameSource(
-        "rtsp://camera/1", max_retries=1, backoff_s=0.01, capture_factory=lambda s: captures.pop(0)
+        "rtsp://camera/1",
+        max_retries=1,
+        backoff_s=0.01,
+        capture_factory=lambda s: captures.pop(0),
+        clock=clock,
     )
     got, times = [], []
-    t0 = time.monotonic()
     try:
         for frame in source:
             got.append(int(frame.image[0, 0, 0]))
-            times.append(time.monotonic() - t0)
+            times.append(frame.t_s)
             if len(got) == 4:
                 break
+        assert blocked  # the first capture's read still hangs: nobody waited on it
     finally:
         release.set()
-    assert got == [1, 2, 1, 2]
-    assert times[2] - times[1] < 5.0 + 1.0  # noticed within the 5 s timeout (+ reopen slack)
+    assert got == [1, 2, 1, 2] and source.reconnects == 1
+    assert times == [0.0, 0.0, 5.0, 5.0]  # noticed at the 5 s timeout, not later

@@ -1,4 +1,4 @@
-import time
+import threading
 
 import pytest
 
@@ -365,18 +365,38 @@ def test_guard_step_before_start_is_an_error():
 # -- watched controller ----------------------------------------------------------------------
 
 
+class FakeClock:
+    """A monotonic clock that moves only when told to."""
+
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
 class Scripted:
+    """Answers from a list; ``"hang"`` moves ``clock`` past any deadline, then blocks until the
+    test sets ``release`` (a controller that stops answering, without racing a real timer)."""
+
     name = "scripted"
 
-    def __init__(self, answers):
+    def __init__(self, answers, clock=None):
         self.answers = list(answers)
+        self.clock = clock
+        self.release = threading.Event()
+        self.hanging = threading.Event()
+        self.returned = threading.Event()  # set when a hang ends
 
     def decide(self, t_s, measurements, state):
         a = self.answers.pop(0)
         if isinstance(a, Exception):
             raise a
-        if a == "sleep":
-            time.sleep(0.5)
+        if a == "hang":
+            self.clock.now += 60.0
+            self.hanging.set()
+            self.release.wait(30)
+            self.returned.set()
             return HOLD
         return a
 
@@ -416,15 +436,46 @@ def test_watched_controller_passes_good_decisions():
 def test_watched_controller_deadline_catches_a_hang_without_stalling():
     guard, _, _ = make_guard()
     guard.start(0.0)
-    w = WatchedController(Scripted(["sleep", END_GREEN]), guard, deadline_s=0.05)
-    started = time.monotonic()
-    assert w.decide(1.0, M, guard.state) == HOLD
-    assert w.decide(1.2, M, guard.state) == HOLD  # still busy: a fault, no new call
-    assert time.monotonic() - started < 0.4
-    assert guard.in_fallback and "did not answer" in guard.faults[0].reason
-    w.close()
+    clock = FakeClock()
+    hung = Scripted(["hang", END_GREEN], clock)
+    w = WatchedController(hung, guard, deadline_s=0.05, clock=clock)
+    try:
+        assert w.decide(1.0, M, guard.state) == HOLD
+        assert w.decide(1.2, M, guard.state) == HOLD  # still busy: a fault, no new call
+        # both ticks came back while the controller was still hanging, and the second one did
+        # not call it again
+        assert hung.hanging.is_set() and not hung.returned.is_set() and w.busy
+        assert hung.answers == [END_GREEN]
+        assert guard.in_fallback and len(guard.faults) == 2
+        assert "no decision within 0.05 s" in guard.faults[0].reason
+        assert "still busy" in guard.faults[1].reason
+        assert all("did not answer" in f.reason for f in guard.faults)
+    finally:
+        hung.release.set()
+        w.close()
     with pytest.raises(ValueError, match="deadline"):
         WatchedController(Scripted([]), guard, deadline_s=0.0)
+
+
+def test_watched_controller_measures_its_deadline_on_its_clock():
+    """A decision that takes real time (three deadlines' worth) while the clock stands still is
+    in time: the clock, not the wall, says when a decision is late."""
+
+    class Slow:
+        name = "slow"
+
+        def decide(self, t_s, measurements, state):
+            threading.Event().wait(0.15)
+            return END_GREEN
+
+    guard, _, _ = make_guard()
+    guard.start(0.0)
+    w = WatchedController(Slow(), guard, deadline_s=0.05, clock=FakeClock())
+    try:
+        assert w.decide(1.0, M, guard.state) is END_GREEN and not w.busy
+        assert guard.faults == [] and not guard.in_fallback
+    finally:
+        w.close()
 
 
 # -- N stages, chosen next stage, no all-red ----------------------------------------------------

@@ -398,8 +398,10 @@ def stage_pressure(movements: Sequence[tuple[str, str]], queue_veh: Mapping[str,
     exit lanes its green links feed (Varaiya 2013, "Max pressure control of a network of
     signalized intersections", Transp. Res. C 36, eq. 4, with lanes for movements).
 
+    Lane ``a`` feeds ``x`` and ``y``: 6 − (2 + 0) / 2 = 5; lane ``b`` feeds ``x``: 2 − 2 = 0.
+
     >>> stage_pressure([("a", "x"), ("a", "y"), ("b", "x")], {"a": 6, "b": 2, "x": 2, "y": 0})
-    4.0
+    5.0
     """
     outs: dict[str, list[str]] = {}
     for lane_in, lane_out in movements:

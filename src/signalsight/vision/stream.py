@@ -6,11 +6,12 @@
   or ``fps`` when the file has none); an unreadable or zero-length file raises ``ValueError`` and
   a missing one ``OSError`` before the first frame;
 * a **stream** (``rtsp://``, ``http://``, ... or a camera index) is timed by the monotonic clock
-  from the first frame; when it drops (a failed read or open) it is reopened with exponential
-  back-off (``backoff_s``, doubling up to ``backoff_max_s``) and after ``max_retries`` failed
-  attempts in a row raises ``OSError``;
+  (``clock``, read as each frame's read returns) from the first frame; when it drops (a failed
+  read or open) it is reopened with exponential back-off (``backoff_s``, doubling up to
+  ``backoff_max_s``) and after ``max_retries`` failed attempts in a row raises ``OSError``;
 * a **watchdog**: frames are read by a reader thread; a read that hangs longer than
-  ``read_timeout_s`` (5 s) is abandoned and the source reopened, so the consumer never stalls.
+  ``read_timeout_s`` (5 s, on ``clock``) is abandoned and the source reopened, so the consumer never
+  stalls.
   (A hung OpenCV read cannot be interrupted; the abandoned thread is a daemon and its capture is
   released when its read returns.)
 
@@ -35,6 +36,8 @@ import numpy as np
 __all__ = ["Frame", "FrameSource", "is_stream"]
 
 log = logging.getLogger(__name__)
+
+POLL_S = 0.05  # the longest real wait between two looks at the clock while a read runs
 
 STREAM_PREFIXES = ("rtsp://", "rtsps://", "rtmp://", "http://", "https://", "udp://", "tcp://")
 
@@ -63,6 +66,13 @@ class Frame:
 CaptureFactory = Callable[[Any], Any]
 
 
+class _ReadWatch:
+    """What the watchdog sees of one reader thread: when its read in progress started."""
+
+    def __init__(self) -> None:
+        self.since: float | None = None  # a ``clock`` reading; None between reads
+
+
 class FrameSource:
     """Iterate the frames of a file or stream (see the module docstring).
 
@@ -76,6 +86,9 @@ class FrameSource:
         backoff_s: first wait before reopening; doubles each attempt up to ``backoff_max_s``.
         capture_factory: builds the capture from the source (``cv2.VideoCapture``; tests pass
             fakes with ``isOpened``, ``read``, ``get``, ``set``, ``release``).
+        clock: the monotonic clock (seconds) that times stream frames and hung reads
+            (``time.monotonic``); tests pass a fake one that they move on.
+        sleep: waits out the back-off (``time.sleep``).
 
     Raises:
         OSError: a missing file; a stream unreachable after ``max_retries``.
@@ -93,6 +106,8 @@ class FrameSource:
         backoff_s: float = 0.5,
         backoff_max_s: float = 8.0,
         capture_factory: CaptureFactory | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         if fps is not None and not (math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be > 0 frames/s, got {fps}")
@@ -114,6 +129,8 @@ class FrameSource:
         self.backoff_s = backoff_s
         self.backoff_max_s = backoff_max_s
         self._factory = capture_factory or cv2.VideoCapture
+        self._clock = clock
+        self._sleep = sleep
         self.reconnects = 0
         if not self.stream:
             path = Path(str(source))
@@ -163,7 +180,7 @@ class FrameSource:
     def _reopen_with_backoff(self, *, first: bool = False) -> Any:
         wait = self.backoff_s
         for attempt in range(1, self.max_retries + 1):
-            time.sleep(wait)
+            self._sleep(wait)
             cap = self._open()
             if cap is not None:
                 if not first:
@@ -185,11 +202,12 @@ class FrameSource:
             self._cap.release()
             self._cap = None
 
-    def _start_reader(self, cap: Any) -> tuple[queue.Queue, threading.Event]:
+    def _start_reader(self, cap: Any) -> tuple[queue.Queue, threading.Event, _ReadWatch]:
         frames: queue.Queue = queue.Queue(maxsize=4)
         stop = threading.Event()
+        watch = _ReadWatch()
 
-        def put(item: tuple[bool, Any]) -> None:
+        def put(item: tuple[bool, Any, float]) -> None:
             while not stop.is_set():
                 try:
                     frames.put(item, timeout=0.1)
@@ -200,21 +218,42 @@ class FrameSource:
         def read_loop() -> None:
             try:
                 while not stop.is_set():
+                    watch.since = self._clock()
                     ok, image = cap.read()
+                    read_at = self._clock()  # the frame's time: when its read returned
+                    watch.since = None
                     if stop.is_set():
                         break
-                    put((ok, image))
+                    put((ok, image, read_at))
                     if not ok:
                         break
             except Exception as exc:  # a crashing backend is a dropped stream
-                put((False, exc))
+                put((False, exc, self._clock()))
             finally:
                 cap.release()
 
         thread = threading.Thread(target=read_loop, name="signalsight-frame-reader", daemon=True)
         thread.start()
         self._reader = thread
-        return frames, stop
+        return frames, stop, watch
+
+    def _get(self, frames: queue.Queue, watch: _ReadWatch) -> tuple[bool, Any, float] | None:
+        """The reader's next item, or None once its read in progress has taken
+        ``read_timeout_s`` with nothing left in the queue."""
+        while True:
+            since = watch.since  # first: whatever was put before this read is queued by now
+            try:
+                item: tuple[bool, Any, float] = frames.get_nowait()
+                return item
+            except queue.Empty:
+                pass
+            if since is not None and self._clock() - since >= self.read_timeout_s:
+                return None
+            try:
+                item = frames.get(timeout=POLL_S)
+                return item
+            except queue.Empty:
+                continue
 
     def __iter__(self) -> Iterator[Frame]:
         cap, self._cap = self._cap, None
@@ -224,12 +263,11 @@ class FrameSource:
                 cap = self._reopen_with_backoff()
         position = 0  # frames read from a file so far (to resume after a hung read)
         t0: float | None = None
-        frames, stop = self._start_reader(cap)
+        frames, stop, watch = self._start_reader(cap)
         try:
             while True:
-                try:
-                    ok, image = frames.get(timeout=self.read_timeout_s)
-                except queue.Empty:
+                item = self._get(frames, watch)
+                if item is None:
                     log.warning(
                         "no frame from %s for %.1f s: reconnecting",
                         self.source,
@@ -239,8 +277,9 @@ class FrameSource:
                     cap = self._reopen_with_backoff()
                     if not self.stream:
                         cap.set(cv2.CAP_PROP_POS_FRAMES, position)
-                    frames, stop = self._start_reader(cap)
+                    frames, stop, watch = self._start_reader(cap)
                     continue
+                ok, image, read_at = item
                 if not ok or image is None or isinstance(image, Exception):
                     if not self.stream:
                         if position == 0:
@@ -251,16 +290,15 @@ class FrameSource:
                     log.warning("stream %s dropped: reconnecting", self.source)
                     stop.set()
                     cap = self._reopen_with_backoff()
-                    frames, stop = self._start_reader(cap)
+                    frames, stop, watch = self._start_reader(cap)
                     continue
                 index = position
                 position += 1
                 if index % self.every:
                     continue
                 if self.stream:
-                    now = time.monotonic()
-                    t0 = now if t0 is None else t0
-                    t_s = now - t0
+                    t0 = read_at if t0 is None else t0
+                    t_s = read_at - t0
                 else:
                     t_s = index / self.source_fps
                 yield Frame(index, t_s, image)
