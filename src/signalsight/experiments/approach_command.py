@@ -13,7 +13,7 @@ __all__ = ["register"]
 
 
 def register(*, evaluate_app: typer.Typer) -> None:
-    from signalsight.cli import LatencyOpt, MissRateOpt
+    from signalsight.cli.app import LatencyOpt, MissRateOpt
     from signalsight.vision.render import CONDITION_NAMES
 
     @evaluate_app.command("approach")
@@ -51,7 +51,7 @@ def register(*, evaluate_app: typer.Typer) -> None:
         from rich.console import Console
         from rich.table import Table
 
-        from signalsight.cli import _progress, err
+        from signalsight.cli.app import _progress, err
         from signalsight.experiments.approach import evaluate_approach
         from signalsight.experiments.detection import parse_seeds
         from signalsight.experiments.paper import find_group

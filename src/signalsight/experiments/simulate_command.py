@@ -23,7 +23,7 @@ def _controller_help() -> str:
 
 
 def register(*, app: typer.Typer) -> None:
-    from signalsight.cli import (
+    from signalsight.cli.app import (
         BackendOpt,
         ConditionOpt,
         DetectorOptionOpt,

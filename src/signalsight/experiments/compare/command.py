@@ -105,7 +105,7 @@ def register(*, app: typer.Typer) -> None:
 
         from rich.console import Console
 
-        from signalsight.cli import _parse_pairs, _progress, err
+        from signalsight.cli.app import _parse_pairs, _progress, err
         from signalsight.experiments.compare.core import check_request, compare
         from signalsight.experiments.compare.report import rich_table, write_outputs
         from signalsight.experiments.compare.scenarios import parse_scenarios
