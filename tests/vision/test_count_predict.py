@@ -1,4 +1,4 @@
-"""The ``predict`` option: counting on the predicted track at low frame rates (issue 15)."""
+"""The ``predict`` option: counting on the predicted track at low frame rates."""
 
 import numpy as np
 import pytest

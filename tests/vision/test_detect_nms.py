@@ -1,5 +1,5 @@
-"""One vehicle is one box: class-agnostic NMS over the vehicle classes (issue 15), and the
-bundled detector's NMS through ``sv.Detections.with_nms`` (no deprecation warnings)."""
+"""One vehicle is one box: class-agnostic NMS over the vehicle classes, and the bundled
+detector's NMS through ``sv.Detections.with_nms`` (no deprecation warnings)."""
 
 import warnings
 from pathlib import Path

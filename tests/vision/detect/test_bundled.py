@@ -152,8 +152,8 @@ def test_input_size_other_than_the_models_is_refused():
 
 # Regression on a fixed clip of evaluation seeds (never used in training). Tolerance: the shipped
 # model measures precision 0.87 / recall 0.83 by day on evaluation seeds 100-105 (docs/detector.md;
-# the 0.98 target is NOT met yet); this clip of other seeds must stay above 0.7 for both, so
-# a broken decode, letterbox or model file fails while the small-sample spread does not.
+# the 0.98 target set for it is NOT met yet); this clip of other seeds must stay above 0.7 for
+# both, so a broken decode, letterbox or model file fails while the small-sample spread does not.
 @pytest.mark.sumo
 @pytest.mark.slow
 @pytest.mark.parametrize(("width", "height"), [(640, 360), (320, 192)])

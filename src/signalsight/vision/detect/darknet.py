@@ -2,12 +2,12 @@
 
 The user brings a ``.cfg`` and its ``.weights`` (nothing is downloaded). Frames are letterboxed
 into the network input by default (aspect kept, grey padding; ``letterbox=False`` stretches them
-as Darknet itself does; issue 15 found a COCO YOLO missing, stretched, a bus in a street photo
-that it found letterboxed), a batch of frames goes through one forward pass
+as Darknet itself does; a COCO YOLO was seen to miss, stretched, a bus in a street photo that
+it found letterboxed), a batch of frames goes through one forward pass
 (``cv2.dnn.blobFromImages``), the YOLO layers' outputs are decoded
-(:func:`signalsight.vision.detect.yolo.decode_darknet`) into the vehicle classes only, and
-class-agnostic NMS merges the boxes of one vehicle
-(:func:`signalsight.vision.detect.yolo.nms_vehicles`: a car box with a truck box inside is one
+(:func:`signalsight.vision.detect.yolo_decode.decode_darknet`) into the vehicle classes only,
+and class-agnostic NMS merges the boxes of one vehicle
+(:func:`signalsight.vision.detect.nms.nms_vehicles`: a car box with a truck box inside is one
 vehicle; ``class_agnostic_nms=False`` goes back to class-aware NMS).
 
 The weights file is checked against the cfg before OpenCV sees it (:func:`darknet_weight_count`):
@@ -28,17 +28,15 @@ import cv2
 import numpy as np
 import supervision as sv
 
-from signalsight.vision.detect.base import check_frame, register_detector
-from signalsight.vision.detect.yolo import (
-    NMS_CONTAINMENT,
-    VEHICLE_CLASSES,
-    check_containment,
-    config_options,
-    decode_darknet,
-    letterbox,
-    load_names,
-    postprocess,
-    vehicle_class_ids,
+from signalsight.vision.detect.base import register_detector
+from signalsight.vision.detect.class_names import VEHICLE_CLASSES, load_names, vehicle_class_ids
+from signalsight.vision.detect.letterbox import letterbox_frames
+from signalsight.vision.detect.nms import NMS_CONTAINMENT, check_containment
+from signalsight.vision.detect.yolo_decode import decode_darknet
+from signalsight.vision.detect.yolo_options import (
+    check_score_thresholds,
+    postprocess_with,
+    resolve_config,
 )
 
 __all__ = [
@@ -186,10 +184,7 @@ class DarknetConfig:
             v = getattr(self, name)
             if v is not None and (v <= 0 or v % 32):
                 raise ValueError(f"{name} must be a positive multiple of 32, got {v}")
-        if not 0.0 <= self.conf_threshold <= 1.0:
-            raise ValueError(f"conf_threshold must be in [0, 1], got {self.conf_threshold}")
-        if not 0.0 < self.nms_iou <= 1.0:
-            raise ValueError(f"nms_iou must be in (0, 1], got {self.nms_iou}")
+        check_score_thresholds(self.conf_threshold, self.nms_iou)
         check_containment(self.nms_containment)
 
 
@@ -203,13 +198,14 @@ class DarknetDetector:
     name = "darknet"
 
     def __init__(self, config: DarknetConfig | None = None, **options: object) -> None:
-        if config is None:
-            if "weights" not in options:
-                raise ValueError("darknet backend: expected weights=PATH (a Darknet .weights file)")
-            opts = config_options(options, path_keys=("cfg", "weights"))
-            config = DarknetConfig(**opts)  # type: ignore[arg-type]
-        elif options:
-            raise ValueError(f"give either config= or options, not both (got {sorted(options)})")
+        config = resolve_config(
+            DarknetConfig,
+            config,
+            options,
+            required="weights",
+            missing="darknet backend: expected weights=PATH (a Darknet .weights file)",
+            path_keys=("cfg", "weights"),
+        )
         cfg = Path(config.cfg) if config.cfg else yolov4_tiny_cfg()
         weights = Path(config.weights)
         if not weights.is_file():
@@ -261,13 +257,7 @@ class DarknetDetector:
             return []
         w = self._config.input_size_px
         h = self._config.input_height_px or w
-        inputs, transforms = [], []
-        for i, f in enumerate(frames):
-            img, t = letterbox(
-                check_frame(f, name=f"frame {i}"), (w, h), keep_aspect=self._config.letterbox
-            )
-            inputs.append(img)
-            transforms.append(t)
+        inputs, transforms = letterbox_frames(frames, (w, h), keep_aspect=self._config.letterbox)
         blob = cv2.dnn.blobFromImages(inputs, 1 / 255.0, (w, h), swapRB=True, crop=False)
         self.net.setInput(blob)
         outs = self.net.forward(self.out_names)
@@ -292,15 +282,6 @@ class DarknetDetector:
                 keep_ids=self.keep_ids,
             )
             results.append(
-                postprocess(
-                    xyxy,
-                    conf,
-                    cls,
-                    transforms[k],
-                    self.names,
-                    self._config.nms_iou,
-                    class_agnostic=self._config.class_agnostic_nms,
-                    containment=self._config.nms_containment,
-                )
+                postprocess_with(self._config, xyxy, conf, cls, transforms[k], self.names)
             )
         return results

@@ -1,14 +1,15 @@
 """``onnx``: any YOLO exported to ONNX, through onnxruntime (CPU).
 
 Supported outputs (the first graph output; read from its shape, see
-:func:`signalsight.vision.detect.yolo.detect_layout`): YOLOv5-style ``[B, N, 5 + C]`` (centre x,
-centre y, width, height in input pixels, objectness, class probabilities) and YOLOv8/11-style
-``[B, 4 + C, N]`` (centre, size, class scores). Input: ``[B, 3, H, W]`` float RGB in [0, 1],
-letterboxed (Ultralytics' export convention). A fixed batch dimension of 1 means frames run one
-by one; a dynamic batch dimension runs :meth:`OnnxYoloDetector.detect_batch` in one call.
+:func:`signalsight.vision.detect.yolo_decode.detect_layout`): YOLOv5-style ``[B, N, 5 + C]``
+(centre x, centre y, width, height in input pixels, objectness, class probabilities) and
+YOLOv8/11-style ``[B, 4 + C, N]`` (centre, size, class scores). Input: ``[B, 3, H, W]`` float
+RGB in [0, 1], letterboxed (Ultralytics' export convention). A fixed batch dimension of 1 means
+frames run one by one; a dynamic batch dimension runs :meth:`OnnxYoloDetector.detect_batch` in
+one call.
 
 Only the vehicle classes are decoded, and class-agnostic NMS merges the boxes of one vehicle
-(:func:`signalsight.vision.detect.yolo.nms_vehicles`; ``class_agnostic_nms=False``: class-aware).
+(:func:`signalsight.vision.detect.nms.nms_vehicles`; ``class_agnostic_nms=False``: class-aware).
 """
 
 from __future__ import annotations
@@ -20,18 +21,15 @@ from pathlib import Path
 import numpy as np
 import supervision as sv
 
-from signalsight.vision.detect.base import check_frame, register_detector
-from signalsight.vision.detect.yolo import (
-    NMS_CONTAINMENT,
-    VEHICLE_CLASSES,
-    check_containment,
-    config_options,
-    decode_yolo_tensor,
-    detect_layout,
-    letterbox,
-    load_names,
-    postprocess,
-    vehicle_class_ids,
+from signalsight.vision.detect.base import register_detector
+from signalsight.vision.detect.class_names import VEHICLE_CLASSES, load_names, vehicle_class_ids
+from signalsight.vision.detect.letterbox import letterbox_frames
+from signalsight.vision.detect.nms import NMS_CONTAINMENT, check_containment
+from signalsight.vision.detect.yolo_decode import decode_yolo_tensor, detect_layout
+from signalsight.vision.detect.yolo_options import (
+    check_score_thresholds,
+    postprocess_with,
+    resolve_config,
 )
 
 __all__ = ["OnnxYoloConfig", "OnnxYoloDetector"]
@@ -73,10 +71,7 @@ class OnnxYoloConfig:
         check_containment(self.nms_containment)
         if self.input_size_px <= 0:
             raise ValueError(f"input_size_px must be > 0, got {self.input_size_px}")
-        if not 0.0 <= self.conf_threshold <= 1.0:
-            raise ValueError(f"conf_threshold must be in [0, 1], got {self.conf_threshold}")
-        if not 0.0 < self.nms_iou <= 1.0:
-            raise ValueError(f"nms_iou must be in (0, 1], got {self.nms_iou}")
+        check_score_thresholds(self.conf_threshold, self.nms_iou)
         if self.layout not in ("auto", "v5", "v8"):
             raise ValueError(f"layout must be 'auto', 'v5' or 'v8', got {self.layout!r}")
         if self.intra_op_num_threads < 0:
@@ -102,13 +97,14 @@ class OnnxYoloDetector:
     def __init__(self, config: OnnxYoloConfig | None = None, **options: object) -> None:
         import onnxruntime as ort
 
-        if config is None:
-            if "model" not in options:
-                raise ValueError("onnx backend: expected model=PATH (a YOLO .onnx file)")
-            opts = config_options(options, path_keys=("model",))
-            config = OnnxYoloConfig(**opts)  # type: ignore[arg-type]
-        elif options:
-            raise ValueError(f"give either config= or options, not both (got {sorted(options)})")
+        config = resolve_config(
+            OnnxYoloConfig,
+            config,
+            options,
+            required="model",
+            missing="onnx backend: expected model=PATH (a YOLO .onnx file)",
+            path_keys=("model",),
+        )
         path = Path(config.model)
         if not path.is_file():
             raise FileNotFoundError(f"ONNX model not found: {path}")
@@ -163,13 +159,8 @@ class OnnxYoloDetector:
         if len(frames) == 0:
             return []
         h, w = self.input_hw
-        blobs, transforms = [], []
-        for i, f in enumerate(frames):
-            img, t = letterbox(
-                check_frame(f, name=f"frame {i}"), (w, h), keep_aspect=self._config.letterbox
-            )
-            blobs.append(img[..., ::-1].transpose(2, 0, 1))
-            transforms.append(t)
+        images, transforms = letterbox_frames(frames, (w, h), keep_aspect=self._config.letterbox)
+        blobs = [img[..., ::-1].transpose(2, 0, 1) for img in images]
         x = np.ascontiguousarray(np.stack(blobs), dtype=np.float32) / np.float32(255.0)
         if self.fixed_batch is not None and self.fixed_batch != len(frames):
             outs = [
@@ -192,15 +183,6 @@ class OnnxYoloDetector:
             except ValueError as exc:
                 raise ValueError(f"ONNX model {self.path}: {exc}") from None
             results.append(
-                postprocess(
-                    xyxy,
-                    conf,
-                    cls,
-                    transforms[k],
-                    self.names,
-                    self._config.nms_iou,
-                    class_agnostic=self._config.class_agnostic_nms,
-                    containment=self._config.nms_containment,
-                )
+                postprocess_with(self._config, xyxy, conf, cls, transforms[k], self.names)
             )
         return results
