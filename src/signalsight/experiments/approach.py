@@ -10,7 +10,7 @@ pooled over seeds and lanes per condition.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 from signalsight.experiments.paper import find_group
@@ -20,7 +20,7 @@ from signalsight.sim.run_types import RunConfig
 from signalsight.sim.scenario import RingScenario
 from signalsight.vision.sensor import VisionConfig
 
-__all__ = ["evaluate_approach", "pool_errors"]
+__all__ = ["ApproachRun", "approach_from_options", "evaluate_approach", "pool_errors"]
 
 
 def pool_errors(parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -96,3 +96,65 @@ def evaluate_approach(
             }
         )
     return rows
+
+
+@dataclass(frozen=True)
+class ApproachRun:
+    """The groups and seeds ``evaluate approach`` ran and its rows, one per condition."""
+
+    groups: list[str]
+    seeds: tuple[int, ...]
+    rows: list[dict[str, Any]]
+
+
+def approach_from_options(
+    groups: str,
+    conditions: str,
+    seeds: str,
+    *,
+    duration: float = 300.0,
+    controller: str = "lookahead",
+    miss_rate: float = 0.0,
+    latency: float = 0.0,
+    jobs: int = 0,
+    progress: Callable[[int, int, Job | None], None] | None = None,
+) -> ApproachRun:
+    """The ``evaluate approach`` options (comma lists, a seed list) checked and run;
+    ``progress(done, total, job)`` after each run and ``(0, 0, None)`` before the first.
+
+    Raises:
+        ValueError: an unknown group or condition, a controller that reads no approach view.
+    """
+    from signalsight.experiments.parsing import parse_seeds, parse_words
+    from signalsight.sim.controllers import get_controller
+    from signalsight.vision.render import CONDITION_NAMES
+
+    names = list(parse_words(groups))
+    for name in names:
+        find_group(name)
+    conds = list(parse_words(conditions))
+    for c in conds:
+        if c not in CONDITION_NAMES:
+            raise ValueError(
+                f"--conditions: expected some of {', '.join(CONDITION_NAMES)}, got {c!r}"
+            )
+    if not get_controller(controller).needs_queues:
+        raise ValueError(
+            f"--controller {controller!r} reads no approach view: expected one that does, "
+            "e.g. lookahead, sotl, max-pressure"
+        )
+    vision = VisionConfig(miss_rate=miss_rate, latency_s=latency)
+    seed_list = parse_seeds(seeds)
+    if progress is not None:
+        progress(0, 0, None)
+    rows = evaluate_approach(
+        names,
+        conds,
+        seed_list,
+        duration_s=duration,
+        controller=controller,
+        vision=vision,
+        workers=jobs,
+        progress=progress,
+    )
+    return ApproachRun(names, seed_list, rows)

@@ -48,7 +48,7 @@ def detector_options(
     """The keyword options for ``create_detector(backend, ...)``: ``options`` (``KEY=VALUE``
     strings, values read as JSON where they parse) and ``conf`` as the backend's threshold.
     Raises ``ValueError`` on bad syntax, a missing weights/model option or a bad ``conf``."""
-    from signalsight.cli.app import _parse_pairs
+    from signalsight.experiments.parsing import parse_pairs as _parse_pairs
 
     opts: dict[str, Any] = dict(_parse_pairs(list(options or ()), "--detector-option"))
     if backend in _NEEDS and _NEEDS[backend][0] not in opts:

@@ -8,8 +8,8 @@ the command prints. Rows of the rings keep the reproduction's keys
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +18,16 @@ from signalsight.sim.netscenario import NetScenario, open_net_scenario
 from signalsight.sim.runner import RunConfig, RunResult, run
 from signalsight.sim.scenario import RingScenario
 
-__all__ = ["NET_ROW_KEYS", "ScenarioChoice", "net_row", "scenario_from_options", "simulate_one"]
+__all__ = [
+    "NET_ROW_KEYS",
+    "ScenarioChoice",
+    "SimulateOptions",
+    "SimulateRun",
+    "net_row",
+    "scenario_from_options",
+    "simulate_from_options",
+    "simulate_one",
+]
 
 DEFAULT_NET_QMAX_VEH_H = 1800.0  # saturation flow of one lane, the usual planning value
 
@@ -159,3 +168,127 @@ def simulate_one(choice: ScenarioChoice, config: RunConfig) -> tuple[RunResult, 
         return result, row_for(choice.group, result)
     result = run(scenario, config)
     return result, net_row(result)
+
+
+@dataclass(frozen=True)
+class SimulateOptions:
+    """The ``simulate`` options, as given on the command line."""
+
+    left: int | None = None
+    right: int | None = None
+    group: str | None = None
+    sumocfg: Path | None = None
+    net: Path | None = None
+    routes: Sequence[Path] | None = None
+    additional: Sequence[Path] | None = None
+    tls: str | None = None
+    begin: float | None = None
+    end: float | None = None
+    warmup: float = 0.0
+    controller: str = "smart"
+    controller_option: Sequence[str] | None = None
+    greens: str | None = None
+    qmax: str | None = None
+    duration: float | None = None
+    seed: int = 0
+    formula: str = "paper"
+    drivers: str = "paper"
+    min_amber: float = 3.0
+    min_all_red: float = 0.0
+    event_log: Path | None = None
+    sensor: str = "vision"
+    backend: str = "bundled"
+    detector_option: Sequence[str] | None = None
+    condition: str = "day"
+    miss_rate: float = 0.0
+    latency: float = 0.0
+    video: Path | None = None
+
+
+@dataclass(frozen=True)
+class SimulateRun:
+    """What ``simulate`` ran, its result and row, and the timeline figure it wrote."""
+
+    choice: ScenarioChoice
+    result: RunResult
+    row: dict[str, Any]
+    written: list[Path]
+
+
+def simulate_from_options(
+    o: SimulateOptions, on_start: Callable[[str], None] | None = None
+) -> SimulateRun:
+    """Check the options, run the scenario (``on_start(what)`` once it is checked) and, with
+    ``--video``, write the run's signal timeline figure.
+
+    Raises:
+        ValueError: a bad option or scenario (the message names it).
+    """
+    from signalsight.experiments.calibrate import resolve_qmax
+    from signalsight.experiments.parsing import parse_greens, parse_pairs, vision_config
+
+    choice = scenario_from_options(
+        group=o.group,
+        left=o.left,
+        right=o.right,
+        sumocfg=o.sumocfg,
+        net=o.net,
+        routes=o.routes or (),
+        additional=o.additional or (),
+        tls=o.tls,
+        begin=o.begin,
+        end=o.end,
+        warmup=o.warmup,
+        duration=o.duration,
+    )
+    if not choice.is_ring and o.drivers != "paper":
+        raise ValueError("--drivers applies to the rings only; a net's drivers are its vTypes")
+    fixed = parse_greens(o.greens) or (choice.group.fixed_greens_s if choice.group else None)
+    if o.qmax is None and not choice.is_ring:
+        qmax_veh_h, source = DEFAULT_NET_QMAX_VEH_H, "default (1800 veh/h per lane)"
+    else:
+        q = resolve_qmax(o.qmax or "paper")
+        qmax_veh_h, source = q.qmax_veh_h, q.source
+    vision = vision_config(o.backend, o.detector_option, o.condition)
+    config = RunConfig(
+        controller=o.controller,
+        duration_s=900.0 if o.duration is None else o.duration,
+        seed=o.seed,
+        fixed_greens_s=fixed,
+        qmax_veh_h=qmax_veh_h,
+        qmax_source=source,
+        formula=o.formula,
+        event_log=None if o.event_log is None else str(o.event_log),
+        sensor=o.sensor,
+        vision=replace(vision, miss_rate=o.miss_rate, latency_s=o.latency),
+        video_dir=None if o.video is None else str(o.video),
+        drivers=o.drivers,
+        controller_options=parse_pairs(o.controller_option, "--controller-option"),
+        min_amber_s=o.min_amber,
+        min_all_red_s=o.min_all_red,
+    )
+    if on_start is not None:
+        on_start(f"simulating {choice.title}, {o.controller} control, {o.sensor} sensor")
+    result, row = simulate_one(choice, config)
+    written = []
+    if o.video is not None and result.transitions:
+        written.append(_timeline(choice, config, result, row, o.video))
+    return SimulateRun(choice, result, row, written)
+
+
+def _timeline(
+    choice: ScenarioChoice, c: RunConfig, result: RunResult, row: dict[str, Any], out: Path
+) -> Path:
+    from signalsight.experiments.timeline import timeline_figure
+
+    tag = (f"{result.left}-{result.right}" if choice.is_ring else str(result.label)) + (
+        f"_{c.controller}_{c.sensor}"
+    )
+    run = {
+        **result.to_dict(),
+        "transitions": result.transitions,
+        "plans": result.plans,
+        "cycles": result.cycles,
+    }
+    title = f"{row.get('group') or row.get('scenario')}: {c.controller} control ({c.sensor} sensor)"
+    return timeline_figure(run, out / f"timeline_{tag}.png", title=title)

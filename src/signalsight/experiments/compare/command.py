@@ -105,11 +105,12 @@ def register(*, app: typer.Typer) -> None:
 
         from rich.console import Console
 
-        from signalsight.cli.app import _parse_pairs, _progress, err
+        from signalsight.cli.app import _progress, err
         from signalsight.experiments.compare.core import check_request, compare
         from signalsight.experiments.compare.report import rich_table, write_outputs
         from signalsight.experiments.compare.scenarios import parse_scenarios
         from signalsight.experiments.compare.tasks import Store
+        from signalsight.experiments.parsing import parse_pairs as _parse_pairs
         from signalsight.sim.controllers import get_controller
         from signalsight.vision.sensor import VisionConfig
 

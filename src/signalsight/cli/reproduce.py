@@ -1,0 +1,106 @@
+"""``signalsight reproduce``: parse, call
+:func:`~signalsight.experiments.reproduce_run.reproduce_from_options`, print."""
+
+# no `from __future__ import annotations`: typer reads the option annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from signalsight.cli import options as opt
+from signalsight.cli.common import Bars, err, picked, print_json, wide_console
+
+__all__ = ["reproduce"]
+
+Experiment = Annotated[
+    list[int] | None, typer.Option("--experiment", help="Only experiment 1 or 2 (repeatable).")
+]
+Controllers = Annotated[
+    str,
+    typer.Option(
+        "--controllers",
+        help="Also run these controllers (comma-separated, truth sensor) on every group and "
+        f"print their SUMO time loss per pass beside fixed and smart; of: {opt.CONTROLLER_NAMES}.",
+    ),
+]
+Ours = Annotated[
+    str,
+    typer.Option(
+        "--ours",
+        help="Our controller, run with the same sensor(s) as smart and shown as the tables' "
+        f"'ours' column (one of: {opt.CONTROLLER_NAMES}); 'none' to leave it out.",
+    ),
+]
+Out = Annotated[
+    Path | None, typer.Option("--out", help="Write results.json, results.csv and figures here.")
+]
+
+
+def reproduce(
+    out: Out = None,
+    qmax: opt.Qmax = "paper",
+    duration: opt.Duration = 900.0,
+    seed: opt.Seed = 0,
+    formula: opt.Formula = "paper",
+    experiment: Experiment = None,
+    jobs: opt.Jobs = 0,
+    sensor: opt.SensorOrBoth = "both",
+    backend: opt.Backend = "bundled",
+    detector_option: opt.DetectorOption = None,
+    condition: opt.Condition = "day",
+    video: opt.Video = None,
+    controllers: Controllers = "",
+    drivers: opt.Drivers = "paper",
+    ours: Ours = "lookahead",
+    as_json: opt.Json = False,
+) -> None:
+    """Run the paper's experiments 1 and 2 (7 groups x fixed / smart) and print Tables V-VIII.
+
+    By default the smart controller runs twice per group: with the SUMO truth sensor and with
+    the paper's vision sensor (four rendered cameras -> detector -> tracker -> two-sector
+    counter), and so does our look-ahead controller (--ours), so the tables show paper | fixed |
+    smart | ours and the vision runs' counting accuracy. The vision runs take minutes;
+    --sensor truth takes seconds.
+
+    Example: signalsight reproduce --out results/
+    """
+    from signalsight.experiments.report import controller_rich_table, rich_tables
+    from signalsight.experiments.reproduce_run import (
+        ReproduceOptions,
+        reproduce_from_options,
+        vision_cost_line,
+    )
+
+    options = picked(ReproduceOptions, locals())
+    with Bars() as bars:
+
+        def on_done(done: int, total: int, job: Any) -> None:
+            what = "simulating" if job is None else f"simulated {job.scenario.label} "
+            if job is not None:
+                c = job.config
+                what += "fixed" if c.controller == "fixed" else f"{c.controller} ({c.sensor})"
+            bars.update(completed=done, total=total or None, description=what)
+
+        run = reproduce_from_options(options, progress=on_done)
+        bars.update(description="simulated")
+    for path in run.written:
+        err.print(f"wrote {path}")
+    rep = run.rep
+    if as_json:
+        print_json(rep.to_dict())
+        return
+    console = wide_console(118)  # Tables VII/VIII have ten columns
+    for table in rich_tables(rep.rows):
+        console.print(table)
+    if run.extra:
+        title = "SUMO time loss per junction pass (s), every controller (smart: its sensor)"
+        console.print(controller_rich_table(rep.rows, title))
+    console.print(
+        f"q_max {rep.qmax_veh_h:.0f} veh/h ({rep.qmax_source}); smart cycle formula "
+        f"'{rep.formula}'; {rep.duration_s:.0f} s per run; seed {rep.seed}. "
+        "'ours' = eq. 12 from our average speed; 'SUMO' = SUMO's timeLoss per junction pass."
+    )
+    console.print(f"wall time {rep.wall_s:.1f} s")
+    if (line := vision_cost_line(rep.rows)) is not None:
+        console.print(line)

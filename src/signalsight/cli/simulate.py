@@ -1,0 +1,189 @@
+"""``signalsight simulate``: parse, call
+:func:`~signalsight.experiments.simulate.simulate_from_options`, print."""
+
+# no `from __future__ import annotations`: typer reads the option annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from signalsight.cli import options as opt
+from signalsight.cli.common import err, picked, print_json, spinner
+
+__all__ = ["simulate"]
+
+Left = Annotated[int | None, typer.Option("--left", help="Vehicles on the left ring.")]
+Right = Annotated[int | None, typer.Option("--right", help="Vehicles on the right ring.")]
+Group = Annotated[
+    str | None,
+    typer.Option(
+        "--group", help="One of the paper's groups instead: 0.100 ... 0.175, 50/50 ... 80/20."
+    ),
+]
+Sumocfg = Annotated[
+    Path | None,
+    typer.Option("--sumocfg", help="Your junction: a SUMO configuration (net, routes, period)."),
+]
+Net = Annotated[
+    Path | None, typer.Option("--net", help="Your junction: a SUMO .net.xml (with --routes).")
+]
+Routes = Annotated[
+    list[Path] | None, typer.Option("--routes", help="Route file(s) for --net. Repeatable.")
+]
+Additional = Annotated[
+    list[Path] | None,
+    typer.Option("--additional", help="Additional file(s) for --net. Repeatable."),
+]
+Tls = Annotated[
+    str | None,
+    typer.Option("--tls", help="Traffic light id (optional when the net has exactly one)."),
+]
+Begin = Annotated[
+    float | None,
+    typer.Option("--begin", help="Simulation begin, s (default: the sumocfg's, else 0)."),
+]
+End = Annotated[
+    float | None,
+    typer.Option("--end", help="Simulation end, s (default: the sumocfg's, else 3600)."),
+]
+Warmup = Annotated[
+    float,
+    typer.Option("--warmup", help="Vehicles departing in the first S seconds are not measured."),
+]
+Greens = Annotated[
+    str | None,
+    typer.Option(
+        "--greens",
+        help="Fixed / initial greens 'A,B[,C...]' in s, one per stage (default: the paper's "
+        "table for a paper group, Webster from design flows for other ring amounts, the "
+        "traffic light's program for a net).",
+    ),
+]
+Duration = Annotated[
+    float | None,
+    typer.Option(
+        "--duration",
+        help="Simulated seconds (rings: default 900; a net: end = begin + S when --end is not "
+        "given).",
+    ),
+]
+MinAmber = Annotated[
+    float, typer.Option("--min-amber", help="A net's shortest amber, s (rule; rings: 4).")
+]
+MinAllRed = Annotated[
+    float, typer.Option("--min-all-red", help="A net's shortest all-red, s (rule; rings: 2).")
+]
+EventLog = Annotated[
+    Path | None,
+    typer.Option(
+        "--log",
+        help="Append the run's events (plans, counts, faults, guard refusals) to this "
+        "JSON-lines file; read it with 'signalsight log show FILE'.",
+    ),
+]
+
+
+def simulate(
+    left: Left = None,
+    right: Right = None,
+    group: Group = None,
+    sumocfg: Sumocfg = None,
+    net: Net = None,
+    routes: Routes = None,
+    additional: Additional = None,
+    tls: Tls = None,
+    begin: Begin = None,
+    end: End = None,
+    warmup: Warmup = 0.0,
+    controller: opt.Controller = "smart",
+    controller_option: opt.ControllerOption = None,
+    greens: Greens = None,
+    qmax: opt.QmaxOrDefault = None,
+    duration: Duration = None,
+    seed: opt.Seed = 0,
+    formula: opt.Formula = "paper",
+    drivers: opt.Drivers = "paper",
+    min_amber: MinAmber = 3.0,
+    min_all_red: MinAllRed = 0.0,
+    event_log: EventLog = None,
+    sensor: opt.Sensor = "vision",
+    backend: opt.Backend = "bundled",
+    detector_option: opt.DetectorOption = None,
+    condition: opt.Condition = "day",
+    miss_rate: opt.MissRate = 0.0,
+    latency: opt.Latency = 0.0,
+    video: opt.Video = None,
+    as_json: opt.Json = False,
+) -> None:
+    """Simulate one scenario under one controller: the paper's rings or your SUMO junction.
+
+    Examples: signalsight simulate --group 80/20 --controller actuated --sensor truth --json;
+    signalsight simulate --sumocfg my.sumocfg --controller max-pressure --warmup 300
+    """
+    from signalsight.experiments.simulate import SimulateOptions, simulate_from_options
+    from signalsight.provenance import provenance
+
+    options = picked(SimulateOptions, locals())
+    with spinner() as say:
+        run = simulate_from_options(options, on_start=say)
+    for path in run.written:
+        err.print(f"wrote {path}")
+    if as_json:
+        print_json({**run.row, "provenance": provenance()})
+        return
+    _print_row(run.row, run.choice.is_ring)
+
+
+_RING_KEYS = (
+    "avg_speed_kmh",
+    "time_lost_per_pass_s",
+    "sumo_time_loss_per_pass_s",
+    "stops_per_pass",
+    "waiting_time_per_pass_s",
+    "passes",
+    "mean_cycle_s",
+    "n_cycles",
+    "guard_violations",
+    "counting_accuracy",
+    "initial_greens_s",
+    "qmax_veh_h",
+    "wall_s",
+    "paper_avg_speed_kmh",
+    "paper_time_lost_per_pass_s",
+)
+_NET_KEYS = (
+    "vehicles_departed",
+    "vehicles_arrived",
+    "vehicles_waiting_to_enter",
+    "mean_time_loss_s",
+    "p95_time_loss_s",
+    "mean_waiting_time_s",
+    "mean_stops",
+    "mean_speed_kmh",
+    "throughput_veh_h",
+    "mean_cycle_s",
+    "n_cycles",
+    "guard_violations",
+    "counting_accuracy",
+    "initial_greens_s",
+    "qmax_veh_h",
+    "wall_s",
+)
+
+
+def _print_row(row: dict[str, Any], ring: bool) -> None:
+    title = (
+        f"{row['left']} / {row['right']} vehicles" if ring else f"scenario {row['scenario']}"
+    ) + f", {row['controller']} control"
+    t = Table(title=title, title_justify="left")
+    t.add_column("measure")
+    t.add_column("value", justify="right")
+    for key in _RING_KEYS if ring else _NET_KEYS:
+        value = row.get(key)
+        if value is None and key.startswith("paper_"):
+            continue
+        t.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
+    Console().print(t)

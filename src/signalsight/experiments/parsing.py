@@ -1,0 +1,190 @@
+"""Command-line text turned into values: ``KEY=VALUE`` pairs, seed lists, comma lists, greens.
+
+Each parser raises ``ValueError`` naming the option, so that a bad value is one line on stderr
+(``signalsight.cli.main``) and never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = [
+    "parse_amounts",
+    "parse_floats",
+    "parse_greens",
+    "parse_ints",
+    "parse_pairs",
+    "parse_seeds",
+    "parse_settings",
+    "parse_words",
+    "split_names",
+    "vision_config",
+]
+
+
+def parse_pairs(items: Sequence[str] | None, flag: str) -> tuple[tuple[str, Any], ...]:
+    """``KEY=VALUE`` options; values as JSON (numbers, booleans, lists), else text (paths).
+
+    >>> parse_pairs(["hold_s=8", "cfg=a.cfg"], "--x")
+    (('hold_s', 8), ('cfg', 'a.cfg'))
+    """
+    pairs = []
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise ValueError(f"{flag} expects KEY=VALUE, got {item!r}")
+        try:
+            parsed: Any = json.loads(value)
+        except json.JSONDecodeError:
+            parsed = value.strip()
+        pairs.append((key.strip(), parsed))
+    return tuple(pairs)
+
+
+def parse_settings(items: Sequence[str]) -> dict[str, Any]:
+    """``["warmup_s=30", "method=knn"]`` -> ``{"warmup_s": 30, "method": "knn"}`` (JSON values
+    where they parse, else strings).
+
+    >>> parse_settings(["warmup_s=30", "method=knn", "letterbox=true"])
+    {'warmup_s': 30, 'method': 'knn', 'letterbox': True}
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
+
+
+def parse_greens(text: str | None) -> tuple[float, ...] | None:
+    """``--greens 'A,B[,C...]'``: green times > 0 s, one per stage (``None``: not given).
+
+    >>> parse_greens("25.3,25.4")
+    (25.3, 25.4)
+    """
+    if text is None:
+        return None
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(
+            f"--greens expects numbers, one per stage, like '25.3,25.4', got {text!r}"
+        ) from None
+    if len(values) < 2 or not all(math.isfinite(v) and v > 0 for v in values):
+        raise ValueError(
+            f"--greens expects green times > 0 s, one per stage, like '25.3,25.4', got {text!r}"
+        )
+    return values
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``"0-3"`` -> ``(0, 1, 2, 3)``; ``"0,5,7"``; mixes like ``"0-1,9"``.
+
+    >>> parse_seeds("0-2,7")
+    (0, 1, 2, 7)
+    """
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                a, b = (int(x) for x in part.split("-", 1))
+                if b < a:
+                    raise ValueError
+                out.extend(range(a, b + 1))
+            elif part:
+                out.append(int(part))
+    except ValueError:
+        raise ValueError(f"--seeds expects e.g. '0-3' or '0,2,5', got {text!r}") from None
+    if not out:
+        raise ValueError(f"--seeds expects at least one seed, got {text!r}")
+    return tuple(dict.fromkeys(out))
+
+
+def parse_floats(text: str, option: str) -> tuple[float, ...]:
+    """``"2,5,10"`` -> ``(2.0, 5.0, 10.0)``."""
+    try:
+        return tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ValueError(f"{option} expects comma-separated numbers, got {text!r}") from None
+
+
+def parse_ints(text: str, option: str) -> tuple[int, ...]:
+    """``"0,1,2"`` or ``"0-4"`` -> integers (repeats kept, an empty list allowed).
+
+    >>> parse_ints("0-2,5", "--seeds")
+    (0, 1, 2, 5)
+    """
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part[1:]:
+                a, b = part.split("-", 1)
+                out.extend(range(int(a), int(b) + 1))
+            elif part:
+                out.append(int(part))
+    except ValueError:
+        raise ValueError(f"{option} expects integers like '0,1,2' or '0-4', got {text!r}") from None
+    return tuple(out)
+
+
+def parse_words(text: str) -> tuple[str, ...]:
+    """``"day, night,"`` -> ``("day", "night")``."""
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
+def split_names(text: str, known: Sequence[str], option: str) -> tuple[str, ...]:
+    """A non-empty comma list of names, each one of ``known``."""
+    names = parse_words(text)
+    if not names:
+        raise ValueError(f"{option} expects a comma-separated list, got {text!r}")
+    for n in names:
+        if n not in known:
+            raise ValueError(f"{option}: unknown name {n!r}, expected some of {', '.join(known)}")
+    return names
+
+
+def parse_amounts(text: str) -> tuple[int, ...]:
+    """``--amounts 20,100,300``: whole vehicle amounts on the calibration ring."""
+    try:
+        amounts = tuple(int(part) for part in text.replace(" ", "").split(",") if part)
+    except ValueError as exc:
+        raise ValueError(
+            f"--amounts expects comma-separated whole vehicle amounts like 20,100,300, got {text!r}"
+        ) from exc
+    if not amounts:
+        raise ValueError(f"--amounts expects at least one vehicle amount, got {text!r}")
+    return amounts
+
+
+def vision_config(
+    backend: str,
+    options: Sequence[str] | None,
+    condition: str,
+    tracker: str = "bytetrack",
+    **more: Any,
+) -> Any:
+    """The vision sensor's :class:`~signalsight.vision.sensor.VisionConfig` from ``--backend``,
+    ``--detector-option`` pairs, ``--condition`` and ``more`` fields (``miss_rate``, ...)."""
+    from dataclasses import replace
+
+    from signalsight.vision.render import CONDITION_NAMES
+    from signalsight.vision.sensor import VisionConfig
+
+    if condition not in CONDITION_NAMES:
+        raise ValueError(
+            f"--condition must be one of {', '.join(CONDITION_NAMES)}, got {condition!r}"
+        )
+    pairs = parse_pairs(options, "--detector-option")
+    config = VisionConfig(
+        backend=backend, backend_options=pairs, condition=condition, tracker=tracker
+    )
+    return replace(config, **more) if more else config
