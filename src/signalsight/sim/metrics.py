@@ -2,6 +2,9 @@
 
 * ``avg_speed_kmh`` — eq. (9): mean of every vehicle's speed at every sample (every step).
 * ``time_lost_per_pass_s`` — eqs. (10)–(12) from that average speed, with the paper's 3-minute lap.
+
+The equations themselves are the pure functions of :mod:`signalsight.traffic.paper_metrics`; this
+module samples SUMO and feeds them.
 * ``sumo_time_loss_per_pass_s`` — SUMO's own per-vehicle ``timeLoss`` (time lost against driving at
   the desired speed), summed over vehicles and divided by junction passes: the direct measure that
   needs no lap-time approximation.
@@ -15,7 +18,7 @@ from dataclasses import asdict, dataclass
 from types import ModuleType
 
 from signalsight.sim.network import SPEED_LIMIT_MS
-from signalsight.traffic.paper_metrics import paper_measures
+from signalsight.traffic.paper_metrics import average_speed_kmh, paper_measures
 
 __all__ = ["HALT_SPEED_MS", "PAPER_LAP_TIME_S", "MetricsCollector", "RunMetrics"]
 
@@ -72,7 +75,7 @@ class MetricsCollector:
         v = self._sumo.vehicle
         ids = v.getIDList()
         time_loss = sum(v.getTimeLoss(vid) for vid in ids)
-        avg_kmh = self._speed_sum / self._samples * 3.6 if self._samples else 0.0
+        avg_kmh = average_speed_kmh(self._speed_sum, self._samples)
         paper = paper_measures(
             avg_kmh, duration_s, speed_limit_kmh=SPEED_LIMIT_MS * 3.6, lap_time_s=PAPER_LAP_TIME_S
         )

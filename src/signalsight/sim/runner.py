@@ -78,7 +78,7 @@ def _vision_summary(
 ) -> dict[str, Any]:
     """Counts, counting accuracy (against the truth the controller did not use), the errors of
     the approach view (where a controller read it) and timings."""
-    from signalsight.sim.vision_loop import counting_accuracy
+    from signalsight.traffic.paper_metrics import counting_accuracy
 
     counted = vision.sensor.totals
     overall, per_lane = counting_accuracy(counted, true)

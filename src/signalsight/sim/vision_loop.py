@@ -16,6 +16,7 @@ from pathlib import Path
 
 from signalsight.sim.camera_feed import SumoCameraFeed
 from signalsight.sim.cameras import CameraRig, build_camera_rig
+from signalsight.traffic.paper_metrics import counting_accuracy  # its old home: re-exported
 from signalsight.vision.approach import lane_ruler
 from signalsight.vision.camera import CameraIntrinsics, LaneGeometry
 from signalsight.vision.count import create_counter, lane_strip_px, sectors_for_lane
@@ -181,25 +182,3 @@ def loop_zones(
             poly = lane_strip_px(camera, lane, -far, -near, n=3)
             zones.append(ViewZone(camera.name, lane.lane_id, tuple(poly), "loop"))
     return zones
-
-
-def counting_accuracy(
-    counted: dict[str, int], true: dict[str, int]
-) -> tuple[float | None, dict[str, float | None]]:
-    """The paper's counting accuracy, ``1 − |counted − true| / true``, overall and per lane.
-
-    Overall it is ``1 − Σ|counted − true| / Σ true`` (over- and under-counts in different lanes
-    do not cancel). ``None`` where nothing passed.
-
-    >>> counting_accuracy({"a": 99, "b": 50}, {"a": 100, "b": 50})
-    (0.9933333333333333, {'a': 0.99, 'b': 1.0})
-    """
-    per_lane: dict[str, float | None] = {}
-    errors = 0
-    total = 0
-    for lane, n_true in true.items():
-        n = counted.get(lane, 0)
-        per_lane[lane] = 1.0 - abs(n - n_true) / n_true if n_true > 0 else None
-        errors += abs(n - n_true)
-        total += n_true
-    return (1.0 - errors / total if total > 0 else None), per_lane
