@@ -458,23 +458,33 @@ def test_watched_controller_deadline_catches_a_hang_without_stalling():
 
 
 def test_watched_controller_measures_its_deadline_on_its_clock():
-    """A decision that takes real time (three deadlines' worth) while the clock stands still is
+    """A decision that outlasts its deadline on the wall (it answers only once the watchdog has
+    looked at its clock six times, a poll of 50 ms apart each) while the clock stands still is
     in time: the clock, not the wall, says when a decision is late."""
+    looked = threading.Event()
+    looks = []
+
+    def clock():
+        looks.append(None)
+        if len(looks) > 6:
+            looked.set()
+        return 100.0
 
     class Slow:
         name = "slow"
 
         def decide(self, t_s, measurements, state):
-            threading.Event().wait(0.15)
+            assert looked.wait(30)
             return END_GREEN
 
     guard, _, _ = make_guard()
     guard.start(0.0)
-    w = WatchedController(Slow(), guard, deadline_s=0.05, clock=FakeClock())
+    w = WatchedController(Slow(), guard, deadline_s=0.05, clock=clock)
     try:
         assert w.decide(1.0, M, guard.state) is END_GREEN and not w.busy
         assert guard.faults == [] and not guard.in_fallback
     finally:
+        looked.set()
         w.close()
 
 
