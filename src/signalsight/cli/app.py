@@ -57,8 +57,8 @@ def version() -> None:
 
 
 def _register_commands() -> None:
-    from signalsight.cli import evaluate, reproduce, simulate
-    from signalsight.experiments import counting, detect_command, detection, junctions, safety
+    from signalsight.cli import bench, count, detect, evaluate, reproduce, simulate
+    from signalsight.experiments import junctions, safety
     from signalsight.experiments.calibrate import calibrate_command
     from signalsight.experiments.compare import command as compare_cli
     from signalsight.experiments.render import render_command
@@ -68,9 +68,11 @@ def _register_commands() -> None:
     app.command("simulate")(simulate.simulate)
     app.command("calibrate")(calibrate_command)
     app.command("render")(render_command)
-    detection.register(evaluate_app=evaluate_app, bench_app=bench_app)
-    detect_command.register(app=app)
-    counting.register(app=app, evaluate_app=evaluate_app)
+    evaluate_app.command("detect")(evaluate.evaluate_detect_command)
+    bench_app.command("detect")(bench.bench_detect_command)
+    app.command("detect")(detect.detect_command)
+    app.command("count")(count.count_command)
+    evaluate_app.command("count")(evaluate.evaluate_count_command)
     evaluate_app.command("approach")(evaluate.evaluate_approach_command)
     safety.register(log_app=log_app)
     junctions.register(app=app)

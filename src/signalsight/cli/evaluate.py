@@ -3,16 +3,138 @@
 
 # no `from __future__ import annotations`: typer reads the option annotations
 
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from signalsight.cli import options as opt
-from signalsight.cli.common import Bars, err, print_json
+from signalsight.cli.common import Bars, err, picked, print_json, wide_console
+from signalsight.experiments.detection import EVAL_CONDITIONS
 
-__all__ = ["evaluate_approach_command"]
+__all__ = ["evaluate_approach_command", "evaluate_count_command", "evaluate_detect_command"]
+
+EVAL_DETECT_CONDITIONS = ",".join(EVAL_CONDITIONS)
+DetectConditions = Annotated[
+    str,
+    typer.Option(
+        "--conditions",
+        help="Comma-separated: day, dusk, night, rain, fog, hard (seeded camera faults).",
+    ),
+]
+Frames = Annotated[
+    int, typer.Option("--frames", help="Scored frames per camera and seed (5 frames/s).")
+]
+MinHeight = Annotated[
+    float | None,
+    typer.Option(
+        "--min-height-px",
+        help="Targets are >= this many px tall (smaller vehicles become ignore regions); "
+        "default 1/45 of the frame height (8 px at 360 rows).",
+    ),
+]
+Settings = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        help="A backend config field, KEY=VALUE (repeatable), e.g. --set warmup_s=30 "
+        "--set method=knn for bgsub, --set input_size_px=320 for darknet.",
+    ),
+]
+DetectOut = Annotated[
+    Path | None, typer.Option("--out", help="Also write detect_<backend>.json here.")
+]
+Cfg = Annotated[Path | None, typer.Option("--cfg", help="darknet: the .cfg file.")]
+Weights = Annotated[Path | None, typer.Option("--weights", help="darknet: the .weights file.")]
+Model = Annotated[Path | None, typer.Option("--model", help="onnx: the .onnx file.")]
+Names = Annotated[Path | None, typer.Option("--names", help="darknet/onnx: class names file.")]
+Conf = Annotated[
+    float | None, typer.Option("--conf", help="Confidence threshold (backend default).")
+]
+
+
+def evaluate_detect_command(
+    backend: opt.Backend = "bundled",
+    conditions: DetectConditions = EVAL_DETECT_CONDITIONS,
+    seeds: opt.Seeds = "0-1",
+    frames: Frames = 60,
+    iou: Annotated[float, typer.Option("--iou", help="IoU for a true positive.")] = 0.5,
+    min_height_px: MinHeight = None,
+    as_json: opt.Json = False,
+    out: DetectOut = None,
+    cfg: Cfg = None,
+    weights: Weights = None,
+    model: Model = None,
+    names: Names = None,
+    conf: Conf = None,
+    settings: Settings = None,
+) -> None:
+    """Precision, recall and AP50 of a detector per condition on unseen rendered SUMO scenes.
+
+    Each seed is a SUMO run of the two-ring map filmed by the four cameras (60 s warm-up, then
+    --frames frames at 5 frames/s; the 'urban' vehicle mix). Vehicles < 50 % visible or < 8 px
+    tall (--min-height-px) are ignore regions. Recall is also given per height band and class.
+
+    Example: signalsight evaluate detect --backend bgsub --seeds 0-1 --frames 60 --json
+    """
+    from signalsight.experiments.detection import DetectEvalOptions, evaluate_detect_from_options
+
+    options = picked(DetectEvalOptions, locals())
+    with Bars() as bars:
+        result, path = evaluate_detect_from_options(
+            options,
+            progress=lambda done, total: bars.update(
+                description=f"evaluating {backend}", completed=done, total=total
+            ),
+        )
+    if path is not None:
+        err.print(f"wrote {path}")
+    if as_json:
+        print_json(result, allow_nan=False)
+        return
+    console = Console()
+    title = f"{backend}: detection at IoU {iou} (seeds {seeds}, {frames} frames x 4 cameras each)"
+    console.print(_detect_table(result["results"], title))
+    for line in _recall_lines(result["results"]):
+        console.print(line)
+    console.print(f"wall time {result['wall_s']:.1f} s")
+
+
+_DETECT_COLUMNS = ("condition", "precision", "recall", "ap50", "n_frames", "n_vehicles", "fp")
+
+
+def _detect_table(rows: list[dict[str, Any]], title: str) -> Table:
+    t = Table(title=title, title_justify="left")
+    for col in _DETECT_COLUMNS:
+        t.add_column(col, justify="left" if col == "condition" else "right")
+    for r in rows:
+        t.add_row(
+            *(
+                ("-" if r[c] is None else f"{r[c]:.3f}")
+                if c in ("precision", "recall", "ap50")
+                else str(r[c])
+                for c in _DETECT_COLUMNS
+            )
+        )
+    return t
+
+
+def _recall_lines(rows: list[dict[str, Any]]) -> list[str]:
+    lines = []
+    for r in rows:
+        bands = ", ".join(
+            f"{k} px {v['recall']:.2f} ({v['targets']})"
+            for k, v in r["recall_by_height_px"].items()
+            if v["targets"]
+        )
+        kinds = ", ".join(
+            f"{k} {v['recall']:.2f} ({v['targets']})" for k, v in r["recall_by_kind"].items()
+        )
+        lines.append(f"{r['condition']}: recall by height {bands}; by class {kinds}")
+    return lines
 
 
 def evaluate_approach_command(
@@ -93,3 +215,89 @@ def _approach_table(rows: list[dict[str, Any]]) -> Table:
     for r in rows:
         t.add_row(*["—" if r.get(k) is None else str(r[k]) for _, k in _APPROACH_COLUMNS])
     return t
+
+
+ALL_COUNTERS = ",".join(opt.COUNTER_CHOICES)
+CountDetectors = Annotated[
+    str,
+    typer.Option(
+        "--detector",
+        help="Detectors (comma list): "
+        + ", ".join(opt.BACKENDS)
+        + ", truth-boxes (the renderer's boxes in place of detections) and truth-noisy (those "
+        "boxes with seeded misses, jitter and merges).",
+    ),
+]
+CountTrackers = Annotated[
+    str,
+    typer.Option("--tracker", help=f"Trackers (comma list): {', '.join(opt.TRACKER_NAMES)}."),
+]
+CountCounters = Annotated[
+    str, typer.Option("--counters", help=f"Counters (comma list): {ALL_COUNTERS}.")
+]
+
+
+def evaluate_count_command(
+    fps: Annotated[str, typer.Option("--fps", help="Frame rates, e.g. '2,5,10'.")] = "2,5,10",
+    conditions: Annotated[str, typer.Option("--conditions", help=opt.CONDITIONS_HELP)] = "day",
+    detector: CountDetectors = "truth-boxes,bundled",
+    tracker: CountTrackers = "bytetrack",
+    counters: CountCounters = ALL_COUNTERS,
+    duration: opt.Duration = 120.0,
+    seeds: opt.Seeds = "0",
+    warmup: Annotated[float, typer.Option("--warmup", help="SUMO seconds before filming.")] = 30.0,
+    out: Annotated[Path | None, typer.Option("--out", help="Also write the JSON here.")] = None,
+    as_json: opt.Json = False,
+) -> None:
+    """Tracking (HOTA, MOTA, IDF1, id switches) and counting accuracy on rendered SUMO runs.
+
+    Example: signalsight evaluate count --fps 5 --conditions day,night,rain --json
+    """
+    from signalsight.experiments.counting import evaluate_count_from_options
+
+    columns = (TextColumn("[bold]{task.description}"), BarColumn(), TimeElapsedColumn())
+    with Bars(*columns, transient=as_json) as bars:
+        report = evaluate_count_from_options(
+            fps=fps,
+            conditions=conditions,
+            detector=detector,
+            tracker=tracker,
+            counters=counters,
+            duration=duration,
+            seeds=seeds,
+            warmup=warmup,
+            out=out,
+            progress=lambda what, f: bars.update(description=what, completed=f, total=1.0),
+        )
+        bars.update(description="evaluated", completed=1.0)
+    if as_json:
+        print_json(report.to_dict())
+        return
+    console = wide_console(130)
+    console.print(_count_table(report.rows))
+    console.print(
+        f"seeds {list(report.config.seeds)}, {report.config.duration_s:g} s each, "
+        f"{report.frames} frames, wall {report.wall_s:.0f} s. Accuracy = 1 - sum|counted - "
+        "true| / sum true over lanes' scoring windows."
+    )
+
+
+_COUNT_COLUMNS = ("fps", "condition", "detector", "tracker", "counter", "true", "counted",
+                  "accuracy", "over", "under", "HOTA", "MOTA", "IDF1", "IDSW")  # fmt: skip
+
+
+def _count_table(rows: Any) -> Table:
+    import math
+
+    table = Table(title="counting and tracking on rendered SUMO runs", title_justify="left")
+    for col in _COUNT_COLUMNS:
+        left = col in ("condition", "detector", "tracker", "counter")
+        table.add_column(col, justify="left" if left else "right")
+    for r in rows:
+        table.add_row(
+            f"{r.fps:g}", r.condition, r.detector, r.tracker, r.counter, str(r.true),
+            str(r.counted), f"{100 * r.accuracy:.1f} %" if math.isfinite(r.accuracy) else "-",
+            str(r.over), str(r.under), f"{r.hota:.3f}", f"{r.mota:.3f}", f"{r.idf1:.3f}",
+            str(r.id_switches),
+        )  # fmt: skip
+    return table

@@ -18,6 +18,37 @@ from signalsight.sim.controllers import CONTROLLERS, controller_help, controller
 from signalsight.sim.run_types import SENSORS
 from signalsight.sim.scenario import DRIVERS
 from signalsight.vision.render import CONDITION_NAMES
+from signalsight.vision.track import TRACKER_NAMES
+from signalsight.vision.video import COUNTER_CHOICES
+
+__all__ = [
+    "BACKENDS",
+    "CONDITION_NAMES",
+    "COUNTER_CHOICES",
+    "TRACKER_NAMES",
+    "Backend",
+    "Condition",
+    "Controller",
+    "ControllerOption",
+    "DetectorOption",
+    "Drivers",
+    "Duration",
+    "Formula",
+    "Jobs",
+    "Json",
+    "Latency",
+    "MissRate",
+    "Qmax",
+    "QmaxOrDefault",
+    "Seed",
+    "Seeds",
+    "Sensor",
+    "SensorOrBoth",
+    "Tracker",
+    "Video",
+    "detector_backends",
+    "one_of",
+]
 
 # what each registry entry is, for the help texts (the names themselves come from the registry)
 _BACKEND_NOTES = {
@@ -129,6 +160,7 @@ Latency = Annotated[
     float,
     typer.Option("--latency", help="Vision: extra seconds between a frame and its processing."),
 ]
+Tracker = Annotated[str, typer.Option("--tracker", help=f"Tracker: {one_of(TRACKER_NAMES)}.")]
 Video = Annotated[
     Path | None,
     typer.Option(

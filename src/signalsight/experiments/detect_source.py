@@ -1,22 +1,20 @@
-"""``signalsight detect``: the boxes, classes and scores a detector backend finds in a photo or in
-each frame of a video, and an annotated copy (supervision's box and label annotators).
+"""What ``signalsight detect`` does: the boxes, classes and scores a detector backend finds in a
+photo or in each frame of a video, and an annotated copy (supervision's box and label
+annotators).
 
 :func:`build_detector` turns a backend name, ``--detector-option KEY=VALUE`` pairs and ``--conf``
 into a detector (:func:`signalsight.vision.detect.create_detector`); :func:`detect_source` reads
 the photo or the video, runs it and writes the annotated PNG/JPG or mp4.
 """
 
-# no `from __future__ import annotations`: typer reads the option annotations
+from __future__ import annotations
 
-import json
 import os
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
-import typer
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -25,7 +23,6 @@ __all__ = [
     "build_detector",
     "detect_source",
     "detector_options",
-    "register",
 ]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
@@ -48,9 +45,9 @@ def detector_options(
     """The keyword options for ``create_detector(backend, ...)``: ``options`` (``KEY=VALUE``
     strings, values read as JSON where they parse) and ``conf`` as the backend's threshold.
     Raises ``ValueError`` on bad syntax, a missing weights/model option or a bad ``conf``."""
-    from signalsight.experiments.parsing import parse_pairs as _parse_pairs
+    from signalsight.experiments.parsing import parse_pairs
 
-    opts: dict[str, Any] = dict(_parse_pairs(list(options or ()), "--detector-option"))
+    opts: dict[str, Any] = dict(parse_pairs(list(options or ()), "--detector-option"))
     if backend in _NEEDS and _NEEDS[backend][0] not in opts:
         raise ValueError(f"--backend {backend} needs --detector-option {_NEEDS[backend][1]}")
     if conf is not None:
@@ -157,6 +154,9 @@ def detect_source(
     ``max_frames`` > 0 stops a video after that many frames. ``on_frame(done, total)`` reports a
     video's progress after each frame (``total`` 0 when the video does not say).
     """
+    if max_frames < 0:
+        raise ValueError(f"--max-frames must be >= 0, got {max_frames}")
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's own lines: one error
     import cv2
 
     detector_options(backend, options, conf)  # bad options fail before any decoding
@@ -232,122 +232,3 @@ def _out_dir(out: Path) -> Path:
         raise ValueError(f"--out must be a folder, {out} is a file")
     out.mkdir(parents=True, exist_ok=True)
     return out
-
-
-def _summary(rows: list[dict[str, Any]], n_frames: int, title: str) -> Any:
-    from rich.table import Table
-
-    t = Table(title=title, title_justify="left")
-    if n_frames == 1:
-        for col in ("class", "score", "x1", "y1", "x2", "y2"):
-            t.add_column(col, justify="left" if col == "class" else "right")
-        for r in rows:
-            t.add_row(r["class_name"], f"{r['score']:.3f}", *(f"{v:.0f}" for v in r["xyxy"]))
-        return t
-    for col in ("class", "boxes", "frames with one", "mean score", "max score"):
-        t.add_column(col, justify="left" if col == "class" else "right")
-    for name in sorted({r["class_name"] for r in rows}):
-        mine = [r for r in rows if r["class_name"] == name]
-        scores = [r["score"] for r in mine]
-        t.add_row(
-            name,
-            str(len(mine)),
-            str(len({r["frame"] for r in mine})),
-            f"{sum(scores) / len(scores):.3f}",
-            f"{max(scores):.3f}",
-        )
-    return t
-
-
-def register(*, app: typer.Typer) -> None:
-    """Add ``signalsight detect``."""
-
-    @app.command("detect")
-    def detect_command(
-        source: Annotated[
-            Path, typer.Argument(help="A photo (PNG, JPG, ...) or a video (mp4, avi, ...).")
-        ],
-        backend: Annotated[
-            str,
-            typer.Option(
-                "--backend",
-                help="'bundled' (our small CNN, offline), 'darknet' or 'onnx' (your weights: "
-                "give --detector-option), 'bgsub' (background subtraction; videos only).",
-            ),
-        ] = "bundled",
-        detector_option: Annotated[
-            list[str] | None,
-            typer.Option(
-                "--detector-option",
-                help="KEY=VALUE for the backend's config (repeatable), e.g. weights=yolov4-tiny."
-                "weights cfg=yolov4-tiny.cfg (darknet), model=yolov8n.onnx (onnx), "
-                "letterbox=false, class_agnostic_nms=false, nms_iou=0.5.",
-            ),
-        ] = None,
-        conf: Annotated[
-            float | None,
-            typer.Option("--conf", help="Confidence threshold (default: the backend's)."),
-        ] = None,
-        out: Annotated[
-            Path | None,
-            typer.Option(
-                "--out", help="Write the annotated copy here (<name>_<backend>.png/.jpg/.mp4)."
-            ),
-        ] = None,
-        max_frames: Annotated[
-            int, typer.Option("--max-frames", help="Video: stop after this many frames (0: all).")
-        ] = 0,
-        as_json: Annotated[
-            bool,
-            typer.Option(
-                "--json",
-                help='Print only {"source", "backend", "detections": [{"frame", "class_name", '
-                '"score", "xyxy"}]}.',
-            ),
-        ] = False,
-    ) -> None:
-        """The boxes, classes and scores a detector finds in a photo or each frame of a video.
-
-        Boxes are in the source's pixels (x1, y1, x2, y2); --out writes an annotated copy.
-
-        Example: signalsight detect street.jpg --conf 0.4 --out annotated/ --json
-        """
-        from rich.console import Console
-
-        from signalsight.cli.app import _progress, err
-
-        if max_frames < 0:
-            raise ValueError(f"--max-frames must be >= 0, got {max_frames}")
-        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's own lines: one error
-        bar = _progress()
-        task: Any = None
-
-        def on_frame(done: int, total: int) -> None:  # videos only, once a frame is in
-            nonlocal task
-            if task is None:
-                bar.start()
-                task = bar.add_task(f"detecting ({backend})", total=None)
-            bar.update(task, completed=done, total=total or None)
-
-        try:
-            rows, n_frames, written = detect_source(
-                source,
-                backend,
-                detector_option,
-                conf,
-                out=out,
-                max_frames=max_frames,
-                on_frame=on_frame,
-            )
-        finally:
-            if task is not None:
-                bar.stop()
-        if written is not None:
-            err.print(f"wrote {written}")
-        if as_json:
-            body = {"source": str(source), "backend": backend, "detections": rows}
-            sys.stdout.write(json.dumps(body, indent=2, allow_nan=False) + "\n")
-            return
-        frames = "1 frame" if n_frames == 1 else f"{n_frames} frames"
-        title = f"{backend} on {source.name}: {len(rows)} boxes in {frames}"
-        Console().print(_summary(rows, n_frames, title))
