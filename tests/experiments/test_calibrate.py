@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from signalsight.cli.calibrate import calibrate_command
 from signalsight.experiments import calibrate
 from signalsight.experiments.calibrate import (
     CalibrationRecord,
     QmaxChoice,
-    calibrate_command,
     calibration_cache_key,
     fit_csv,
     load_observations_csv,

@@ -57,17 +57,24 @@ def version() -> None:
 
 
 def _register_commands() -> None:
-    from signalsight.cli import bench, count, detect, evaluate, reproduce, simulate
+    from signalsight.cli import (
+        bench,
+        calibrate,
+        count,
+        detect,
+        evaluate,
+        render,
+        reproduce,
+        simulate,
+    )
     from signalsight.experiments import junctions, safety
-    from signalsight.experiments.calibrate import calibrate_command
     from signalsight.experiments.compare import command as compare_cli
-    from signalsight.experiments.render import render_command
     from signalsight.serve import command as serve_command
 
     app.command("reproduce")(reproduce.reproduce)
     app.command("simulate")(simulate.simulate)
-    app.command("calibrate")(calibrate_command)
-    app.command("render")(render_command)
+    app.command("calibrate")(calibrate.calibrate_command)
+    app.command("render")(render.render_command)
     evaluate_app.command("detect")(evaluate.evaluate_detect_command)
     bench_app.command("detect")(bench.bench_detect_command)
     app.command("detect")(detect.detect_command)

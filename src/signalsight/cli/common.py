@@ -51,11 +51,13 @@ class Bars:
     def update(self, key: str = "", *, description: str | None = None, **fields: Any) -> None:
         """Set ``completed``, ``total`` (``None``: unchanged), ``advance`` or ``description`` of
         the bar ``key`` (made on first use, described as ``key`` until told otherwise)."""
-        if not self._tasks:
-            self.progress.start()
+        first = not self._tasks
         if key not in self._tasks:
-            self._tasks[key] = self.progress.add_task(description or key, total=None)
+            total = fields.get("total")
+            self._tasks[key] = self.progress.add_task(description or key, total=total)
         self.progress.update(self._tasks[key], description=description, **fields)
+        if first:
+            self.progress.start()
 
     def __enter__(self) -> Bars:
         return self

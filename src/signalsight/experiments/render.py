@@ -1,4 +1,5 @@
-"""``signalsight render``: simulate the rings in SUMO and film the junction with the four cameras.
+"""What ``signalsight render`` does: simulate the rings in SUMO and film the junction with the
+four cameras (:func:`render_rings`).
 
 Writes, per camera, ``<camera>.mp4`` (H.264 through PyAV when installed, else OpenCV's MPEG-4),
 ``<camera>_gt.txt`` (MOT-challenge ground truth) and ``<camera>_gt.json``; and one
@@ -7,14 +8,12 @@ Writes, per camera, ``<camera>.mp4`` (H.264 through PyAV when installed, else Op
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import typer
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from signalsight.vision.camera import Camera, CameraIntrinsics
 from signalsight.vision.render import CONDITION_NAMES, RenderedFrame, resolve_condition
@@ -23,7 +22,7 @@ from signalsight.vision.video import VideoWriter
 if TYPE_CHECKING:
     from signalsight.sim.cameras import CameraRig
 
-__all__ = ["contact_sheet", "render_command"]
+__all__ = ["CAMERA_CHOICES", "contact_sheet", "render_rings"]
 
 CAMERA_CHOICES = ("north", "south", "east", "west", "all")
 SHEET_COLUMNS = 4
@@ -61,33 +60,28 @@ def contact_sheet(
     return np.vstack(rows)
 
 
-def render_command(
-    left: Annotated[int, typer.Option("--left", help="Vehicles on the left ring.")],
-    right: Annotated[int, typer.Option("--right", help="Vehicles on the right ring.")],
-    camera: Annotated[
-        str, typer.Option("--camera", help="north, south, east, west or all.")
-    ] = "all",
-    duration: Annotated[float, typer.Option("--duration", help="Simulated seconds.")] = 60.0,
-    out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("render"),
-    condition: Annotated[
-        str, typer.Option("--condition", help="day, dusk, night, rain, fog, random or hard.")
-    ] = "day",
-    seed: Annotated[int, typer.Option("--seed", help="SUMO seed, colours, noise.")] = 0,
-    fps: Annotated[float, typer.Option("--fps", help="Camera frames per second.")] = 5.0,
-    width: Annotated[int, typer.Option("--width", help="Frame width in pixels.")] = 640,
-    height: Annotated[int, typer.Option("--height", help="Frame height in pixels.")] = 360,
-    vehicle_mix: Annotated[
-        str,
-        typer.Option(
-            "--vehicle-mix",
-            help="cars (the paper's: every vehicle a Giulia) or urban (82 % cars, 8 % vans, "
-            "4 % trucks, 3 % buses, 3 % motorbikes).",
-        ),
-    ] = "cars",
-) -> None:
-    """Simulate the two rings (fixed-time control) and film the junction cameras, with ground truth.
+def render_rings(
+    left: int,
+    right: int,
+    *,
+    camera: str = "all",
+    duration: float = 60.0,
+    out: Path = Path("render"),
+    condition: str = "day",
+    seed: int = 0,
+    fps: float = 5.0,
+    width: int = 640,
+    height: int = 360,
+    vehicle_mix: str = "cars",
+    progress: Callable[[str, float, float], None] | None = None,
+) -> tuple[list[Path], list[str]]:
+    """Simulate the two rings (fixed-time control) and film them with ``camera`` (or all four):
+    per camera ``<camera>.mp4``, ``<camera>_gt.txt``, ``<camera>_gt.json``, then
+    ``contact_sheet.png`` and, for all cameras, ``serve.toml``. ``progress(what, t_s,
+    duration)`` per simulated frame.
 
-    Example: signalsight render --left 40 --right 40 --camera all --duration 60 --out render/
+    Returns the files written and a line per camera and per other file for the user. Raises
+    ``ValueError`` on bad options.
     """
     from signalsight.sim.cameras import CameraRecorder, build_camera_rig
     from signalsight.sim.network import JUNCTION_ID, build_two_ring_network
@@ -111,7 +105,6 @@ def render_command(
     cond = resolve_condition(condition, seed)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    err = Console(stderr=True)
 
     network = build_two_ring_network()
     names = {a.lane_id: a.name for a in network.approaches}
@@ -122,44 +115,44 @@ def render_command(
     sheet_at = {max(1, round(n_frames * (k + 1) / SHEET_COLUMNS)) for k in range(SHEET_COLUMNS)}
     writers = {c.name: VideoWriter(out / f"{c.name}.mp4", fps, width, height) for c in rig.cameras}
     tiles: dict[str, list[tuple[float, np.ndarray]]] = {c.name: [] for c in rig.cameras}
-    progress = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
-        TimeElapsedColumn(),
-        console=err,
-    )
-    with progress:
-        task = progress.add_task(
-            f"rendering {len(rig.cameras)} camera(s), {cond.name}", total=duration
-        )
+    what = f"rendering {len(rig.cameras)} camera(s), {cond.name}"
+    if progress is not None:
+        progress(what, 0.0, duration)
 
-        def on_frame(cam: Camera, index: int, t_s: float, frame: RenderedFrame) -> None:
-            writers[cam.name].write(frame.image)
-            if index in sheet_at:
-                tiles[cam.name].append((t_s, frame.image.copy()))
-            if cam is rig.cameras[-1]:
-                progress.update(task, completed=t_s)
+    def on_frame(cam: Camera, index: int, t_s: float, frame: RenderedFrame) -> None:
+        writers[cam.name].write(frame.image)
+        if index in sheet_at:
+            tiles[cam.name].append((t_s, frame.image.copy()))
+        if cam is rig.cameras[-1] and progress is not None:
+            progress(what, t_s, duration)
 
-        recorder = CameraRecorder(rig, cond, fps=fps, seed=seed, on_frame=on_frame)
-        try:
-            run_ring(RingScenario(left, right), network, config, on_step=recorder)
-        finally:
-            for w in writers.values():
-                w.close()
+    recorder = CameraRecorder(rig, cond, fps=fps, seed=seed, on_frame=on_frame)
+    try:
+        run_ring(RingScenario(left, right), network, config, on_step=recorder)
+    finally:
+        for w in writers.values():
+            w.close()
+    written: list[Path] = []
+    lines: list[str] = []
     for cam in rig.cameras:
         logbook = recorder.logs[cam.name]
         logbook.write_mot(out / f"{cam.name}_gt.txt")
         logbook.write_json(out / f"{cam.name}_gt.json")
-        err.print(
+        written += [out / f"{cam.name}{end}" for end in (".mp4", "_gt.txt", "_gt.json")]
+        lines.append(
             f"{cam.name}: {len(logbook.frames)} frames, {len(logbook.track_ids)} vehicles, "
             f"{len(logbook.crossings)} stop-line crossings -> {out / (cam.name + '.mp4')}"
         )
     cv2.imwrite(str(out / "contact_sheet.png"), contact_sheet(tiles))
-    err.print(f"wrote {out / 'contact_sheet.png'}")
+    written.append(out / "contact_sheet.png")
+    lines.append(f"wrote {out / 'contact_sheet.png'}")
     if camera == "all":
         path = _write_serve_config(out, network.net_file, rig, width, height)
-        err.print(f"wrote {path} (serve the videos as cameras: signalsight serve --config {path})")
+        written.append(path)
+        lines.append(
+            f"wrote {path} (serve the videos as cameras: signalsight serve --config {path})"
+        )
+    return written, lines
 
 
 def _write_serve_config(out: Path, net_file: Path, rig: CameraRig, width: int, height: int) -> Path:

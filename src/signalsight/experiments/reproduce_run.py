@@ -57,8 +57,8 @@ def reproduce_from_options(
     Raises:
         ValueError: a bad option (the message names it).
     """
-    from signalsight.experiments.calibrate import resolve_qmax
     from signalsight.experiments.parsing import vision_config
+    from signalsight.experiments.qmax import resolve_qmax
     from signalsight.experiments.reproduce import reproduce, write_outputs, write_timelines
     from signalsight.sim.controllers import get_controller
     from signalsight.sim.runner import RunConfig

@@ -224,8 +224,8 @@ def simulate_from_options(
     Raises:
         ValueError: a bad option or scenario (the message names it).
     """
-    from signalsight.experiments.calibrate import resolve_qmax
     from signalsight.experiments.parsing import parse_greens, parse_pairs, vision_config
+    from signalsight.experiments.qmax import resolve_qmax
 
     choice = scenario_from_options(
         group=o.group,
