@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from signalsight.serve.command import load_tokens
 from signalsight.serve.config import ConfigError, config_from_mapping, demo_config, load_config
 from signalsight.serve.store import SqliteStore
+from signalsight.serve.tokens import load_tokens
 
 SQ = [[0, 0], [100, 0], [100, 50], [0, 50]]
 SQ2 = [[0, 50], [100, 50], [100, 100], [0, 100]]

@@ -1,6 +1,9 @@
 """The ``signalsight`` app: its command groups, every command registered in order, and
 :func:`main`, which turns bad input into one line on stderr and exit status 2 (never a
 traceback). With ``--json`` stdout holds only JSON; progress and logs go to stderr.
+
+The commands live one module per group beside this one (:mod:`.reproduce`, :mod:`.simulate`,
+:mod:`.evaluate` ...); each parses its options, calls one library function and prints.
 """
 
 from __future__ import annotations
@@ -9,11 +12,10 @@ import logging
 import sys
 
 import typer
-from rich.progress import Progress
 from typer.exceptions import TyperException
 
 from signalsight import __version__
-from signalsight.cli.common import Bars, err
+from signalsight.cli.common import err
 
 __all__ = ["app", "main"]
 
@@ -40,15 +42,14 @@ bench_app = typer.Typer(
 log_app = typer.Typer(
     help="Read a run's event log (plans, counts, faults, guard refusals).", no_args_is_help=True
 )
+junction_app = typer.Typer(
+    help="Inspect a SUMO traffic light as signalsight reads it, or write the test junction.",
+    no_args_is_help=True,
+)
 app.add_typer(evaluate_app, name="evaluate")
 app.add_typer(bench_app, name="bench")
 app.add_typer(log_app, name="log")
-
-log = logging.getLogger("signalsight")
-
-
-def _progress() -> Progress:  # for the command modules not moved into cli/ yet
-    return Bars().progress
+app.add_typer(junction_app, name="junction")
 
 
 def version() -> None:
@@ -60,32 +61,34 @@ def _register_commands() -> None:
     from signalsight.cli import (
         bench,
         calibrate,
+        compare,
         count,
         detect,
         evaluate,
+        junction,
+        log,
         render,
         reproduce,
+        serve,
         simulate,
     )
-    from signalsight.experiments import junctions, safety
-    from signalsight.experiments.compare import command as compare_cli
-    from signalsight.serve import command as serve_command
 
     app.command("reproduce")(reproduce.reproduce)
     app.command("simulate")(simulate.simulate)
     app.command("calibrate")(calibrate.calibrate_command)
     app.command("render")(render.render_command)
-    evaluate_app.command("detect")(evaluate.evaluate_detect_command)
-    bench_app.command("detect")(bench.bench_detect_command)
     app.command("detect")(detect.detect_command)
     app.command("count")(count.count_command)
+    app.command("compare")(compare.compare_command)
+    app.command("serve")(serve.serve)
+    app.command("version")(version)
+    evaluate_app.command("detect")(evaluate.evaluate_detect_command)
     evaluate_app.command("count")(evaluate.evaluate_count_command)
     evaluate_app.command("approach")(evaluate.evaluate_approach_command)
-    safety.register(log_app=log_app)
-    junctions.register(app=app)
-    compare_cli.register(app=app)
-    serve_command.register(app=app)
-    app.command("version")(version)
+    bench_app.command("detect")(bench.bench_detect_command)
+    log_app.command("show")(log.show)
+    junction_app.command("show")(junction.show)
+    junction_app.command("four-arm")(junction.four_arm)
 
 
 _register_commands()

@@ -1,15 +1,16 @@
-"""CLI commands of the safety area: ``signalsight log show RUN``."""
+"""Reading a run's event log for ``signalsight log show``: the events of some kinds
+(:func:`read_log`) and one line per event (:func:`summarize_event`)."""
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Any
 
-import typer
+if TYPE_CHECKING:
+    from signalsight.control.eventlog import EventRead
 
-__all__ = ["register", "summarize_event"]
+__all__ = ["read_log", "summarize_event"]
 
 _SUMMARY_SKIP = {"seq", "t_s", "kind", "wall_utc"}
 
@@ -61,57 +62,9 @@ def _parse_kinds(text: str | None) -> list[str] | None:
     return kinds
 
 
-def register(*, log_app: typer.Typer) -> None:
-    """Add this area's commands to the given typer apps."""
+def read_log(run: Path, kind: str | None = None) -> EventRead:
+    """The events of the log ``run`` (a ``.jsonl`` file or a run directory), only the kinds in
+    the comma list ``kind`` when given: :func:`~signalsight.control.eventlog.read_events`."""
+    from signalsight.control.eventlog import read_events
 
-    @log_app.command("show")
-    def show(
-        run: Annotated[Path, typer.Argument(help="An event log (.jsonl) or a run directory.")],
-        kind: Annotated[
-            str | None,
-            typer.Option(
-                "--kind",
-                help="Only these kinds, comma-separated: run, plan, count, fault, sensor, "
-                "refusal, mode.",
-            ),
-        ] = None,
-        as_json: Annotated[bool, typer.Option("--json", help="Print JSON only.")] = False,
-    ) -> None:
-        """Print a run's event log (readable after a crash: a truncated last line is skipped).
-
-        Example: signalsight log show runs/80-20/ --kind refusal,fault
-        """
-        from rich.console import Console
-        from rich.table import Table
-
-        from signalsight.control.eventlog import read_events
-
-        read = read_events(run, kinds=_parse_kinds(kind))
-        err = Console(stderr=True)
-        for number, what in read.skipped:
-            err.print(f"warning: {read.path}: skipped {what} {number}")
-        if as_json:
-            out = {
-                "path": str(read.path),
-                "skipped_lines": [n for n, _ in read.skipped],
-                "kinds": read.kinds(),
-                "events": read.events,
-            }
-            sys.stdout.write(json.dumps(out, indent=2) + "\n")
-            return
-        table = Table(title=f"{read.path} ({len(read.events)} events)", title_justify="left")
-        table.add_column("seq", justify="right")
-        table.add_column("t_s", justify="right")
-        table.add_column("kind")
-        table.add_column("event")
-        for e in read.events:
-            t = e.get("t_s")
-            table.add_row(
-                str(e.get("seq", "")),
-                f"{t:.1f}" if isinstance(t, (int, float)) else "-",
-                str(e["kind"]),
-                summarize_event(e),
-            )
-        console = Console()
-        console.width = max(console.width, 140)
-        console.print(table)
+    return read_events(run, kinds=_parse_kinds(kind))

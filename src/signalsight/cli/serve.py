@@ -1,0 +1,88 @@
+"""``signalsight serve``: parse, call :func:`~signalsight.serve.launch.serve_junction`."""
+
+# no `from __future__ import annotations`: typer reads the option annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["serve"]
+
+Config = Annotated[
+    Path | None,
+    typer.Option("--config", help="The intersection's TOML file (see examples/serve/)."),
+]
+Demo = Annotated[
+    bool,
+    typer.Option(
+        "--demo",
+        help="The paper's rings (group 80/20) in SUMO with the synthetic cameras, the vision "
+        "sensor and the smart controller.",
+    ),
+]
+Host = Annotated[str, typer.Option(help="Address to bind (loopback by default).")]
+Port = Annotated[int, typer.Option(min=0, max=65535, help="Port (0: any free one).")]
+Speed = Annotated[
+    float,
+    typer.Option(
+        help="Control seconds per wall second (simulated sites; 0: as fast as it goes). Video "
+        "files play at this speed too."
+    ),
+]
+Db = Annotated[Path, typer.Option(help="The SQLite store (counts per interval, plans, events).")]
+TokenFile = Annotated[
+    Path | None,
+    typer.Option(
+        "--token-file",
+        help="Tokens: lines 'write TOKEN' / 'read TOKEN'. Or set SIGNALSIGHT_TOKEN (write) / "
+        "SIGNALSIGHT_READ_TOKEN. Without one, the API is read-only.",
+    ),
+]
+Interval = Annotated[
+    float | None,
+    typer.Option(
+        help="Seconds of control time per stored count interval (default: the config's "
+        "interval_s, 60)."
+    ),
+]
+Duration = Annotated[
+    float | None, typer.Option(help="Simulated sites: stop after this much control time (s).")
+]
+Burst = Annotated[int, typer.Option(min=1, help="Writes allowed at once per token.")]
+
+
+def serve(
+    config: Config = None,
+    demo: Demo = False,
+    host: Host = "127.0.0.1",
+    port: Port = 8000,
+    speed: Speed = 1.0,
+    db: Db = Path("signalsight-live.db"),
+    token_file: TokenFile = None,
+    interval: Interval = None,
+    duration: Duration = None,
+    burst: Burst = 5,
+) -> None:
+    """Run a junction live: cameras in, timing plans out, an API and a dashboard.
+
+    Example: signalsight serve --demo --speed 2  (then open http://127.0.0.1:8000/)
+
+    Example: SIGNALSIGHT_TOKEN=$(cat secret) signalsight serve --config intersection.toml
+    """
+    from signalsight.serve.launch import serve_junction
+
+    serve_junction(
+        config,
+        demo=demo,
+        host=host,
+        port=port,
+        speed=speed,
+        db=db,
+        token_file=token_file,
+        interval=interval,
+        duration=duration,
+        burst=burst,
+        on_start=lambda line: print(line, file=sys.stderr, flush=True),
+    )

@@ -1,0 +1,95 @@
+"""``signalsight compare`` as a library call: its options checked (before anything is written to
+``--out``) and turned into a :func:`~signalsight.experiments.compare.core.compare` run, the
+outputs written."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from signalsight.experiments.compare.core import Comparison, Progress
+
+__all__ = ["CompareOptions", "compare_from_options"]
+
+
+@dataclass(frozen=True)
+class CompareOptions:
+    """The ``compare`` options, as given on the command line."""
+
+    scenarios: str = "paper"
+    controllers: str = "fixed,best-fixed,actuated,delay-based,max-pressure,smart,sotl,lookahead"
+    seeds: int = 10
+    tune_seeds: int = 2
+    sensor: str = "truth"
+    reference: str = "fixed"
+    metric: str | None = None
+    duration: float = 900.0
+    workers: int = 0
+    address: str | None = None
+    out: Path | None = None
+    vision_option: list[str] | None = None
+    controller_option: list[str] | None = None
+
+
+def compare_from_options(
+    o: CompareOptions, progress: Progress | None = None
+) -> tuple[Comparison, list[Path]]:
+    """Check the options, compare, write ``comparison.json/.csv/.png`` into ``--out``.
+
+    Returns the comparison and the files written.
+
+    Raises:
+        ValueError: a bad option (the message names it).
+    """
+    from signalsight.experiments.compare.core import check_request, compare
+    from signalsight.experiments.compare.report import write_outputs
+    from signalsight.experiments.compare.scenarios import parse_scenarios
+    from signalsight.experiments.compare.tasks import Store
+    from signalsight.experiments.parsing import parse_pairs
+    from signalsight.sim.controllers import get_controller
+    from signalsight.vision.sensor import VisionConfig
+
+    names = [c.strip() for c in o.controllers.split(",") if c.strip()]
+    vision = parse_pairs(o.vision_option, "--vision-option")
+    known = {f.name for f in fields(VisionConfig)}
+    for key, _ in vision:
+        if key not in known:
+            raise ValueError(
+                f"--vision-option {key!r} is not a camera setting: expected one of "
+                f"{', '.join(sorted(known))}"
+            )
+    replace(VisionConfig(), **dict(vision))  # a bad value fails here, in one line
+    fixed_options: dict[str, tuple[tuple[str, Any], ...]] = {}
+    for item in o.controller_option or ():
+        name, sep, pair = item.partition(":")
+        if not sep or name not in names:
+            raise ValueError(
+                f"--controller-option expects NAME:KEY=VALUE with NAME one of --controllers, "
+                f"got {item!r}"
+            )
+        ((key, value),) = parse_pairs([pair], "--controller-option")
+        get_controller(name).check_options({key: value})
+        fixed_options[name] = (*fixed_options.get(name, ()), (key, value))
+    check_request(  # before anything is written to --out
+        names, o.reference, seeds=o.seeds, tune_seeds=o.tune_seeds, sensor=o.sensor,
+        workers=o.workers,
+    )  # fmt: skip
+    specs = parse_scenarios(o.scenarios)
+    result = compare(
+        specs,
+        names,
+        seeds=o.seeds,
+        tune_seeds=o.tune_seeds,
+        sensor=o.sensor,
+        reference=o.reference,
+        metric=o.metric,
+        duration_s=o.duration,
+        workers=o.workers,
+        address=o.address,
+        store=Store(o.out) if o.out is not None else None,
+        progress=progress,
+        vision=vision,
+        fixed_options=fixed_options,
+    )
+    return result, [] if o.out is None else write_outputs(result, o.out)
