@@ -233,7 +233,8 @@ CountTrackers = Annotated[
     typer.Option("--tracker", help=f"Trackers (comma list): {', '.join(opt.TRACKER_NAMES)}."),
 ]
 CountCounters = Annotated[
-    str, typer.Option("--counters", help=f"Counters (comma list): {ALL_COUNTERS}.")
+    str,
+    typer.Option("--counters", help=f"Counters (comma list): {', '.join(opt.COUNTER_CHOICES)}."),
 ]
 
 

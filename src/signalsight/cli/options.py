@@ -128,7 +128,9 @@ SensorOrBoth = Annotated[
     str,
     typer.Option(
         "--sensor",
-        help=SENSOR_HELP.removesuffix(".") + ", or 'both' (a run with each per group).",
+        help=SENSOR_HELP.removesuffix(".")
+        + ", or 'both' (a run with each per group; the vision runs take minutes, the truth "
+        "runs seconds).",
     ),
 ]
 Backend = Annotated[str, typer.Option("--backend", help=BACKEND_HELP)]

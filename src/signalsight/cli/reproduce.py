@@ -10,6 +10,7 @@ import typer
 
 from signalsight.cli import options as opt
 from signalsight.cli.common import Bars, err, picked, print_json, wide_console
+from signalsight.experiments.reproduce_run import ReproduceRun
 
 __all__ = ["reproduce"]
 
@@ -65,12 +66,7 @@ def reproduce(
 
     Example: signalsight reproduce --out results/
     """
-    from signalsight.experiments.report import controller_rich_table, rich_tables
-    from signalsight.experiments.reproduce_run import (
-        ReproduceOptions,
-        reproduce_from_options,
-        vision_cost_line,
-    )
+    from signalsight.experiments.reproduce_run import ReproduceOptions, reproduce_from_options
 
     options = picked(ReproduceOptions, locals())
     with Bars() as bars:
@@ -86,10 +82,17 @@ def reproduce(
         bars.update(description="simulated")
     for path in run.written:
         err.print(f"wrote {path}")
-    rep = run.rep
     if as_json:
-        print_json(rep.to_dict())
+        print_json(run.rep.to_dict())
         return
+    _print_tables(run)
+
+
+def _print_tables(run: ReproduceRun) -> None:
+    from signalsight.experiments.report import controller_rich_table, rich_tables
+    from signalsight.experiments.reproduce_run import vision_cost_line
+
+    rep = run.rep
     console = wide_console(118)  # Tables VII/VIII have ten columns
     for table in rich_tables(rep.rows):
         console.print(table)
