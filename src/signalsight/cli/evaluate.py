@@ -13,7 +13,7 @@ from rich.table import Table
 
 from signalsight.cli import options as opt
 from signalsight.cli.common import Bars, err, picked, print_json, wide_console
-from signalsight.experiments.detection import EVAL_CONDITIONS
+from signalsight.experiments.detection import EVAL_CONDITION_CHOICES, EVAL_CONDITIONS
 
 __all__ = ["evaluate_approach_command", "evaluate_count_command", "evaluate_detect_command"]
 
@@ -22,7 +22,8 @@ DetectConditions = Annotated[
     str,
     typer.Option(
         "--conditions",
-        help="Comma-separated: day, dusk, night, rain, fog, hard (seeded camera faults).",
+        help=f"Comma-separated: {', '.join(EVAL_CONDITION_CHOICES)} ('hard': seeded camera "
+        "faults).",
     ),
 ]
 Frames = Annotated[
@@ -137,24 +138,23 @@ def _recall_lines(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+Groups = Annotated[str, typer.Option("--groups", help="Paper groups, comma-separated.")]
+Conditions = Annotated[str, typer.Option("--conditions", help=opt.CONDITIONS_HELP)]
+ApproachController = Annotated[
+    str,
+    typer.Option(
+        "--controller",
+        help=f"A controller that reads the approach view: {', '.join(opt.APPROACH_CONTROLLERS)}.",
+    ),
+]
+
+
 def evaluate_approach_command(
-    groups: Annotated[
-        str, typer.Option("--groups", help="Paper groups, comma-separated.")
-    ] = "0.150,80/20",
-    conditions: Annotated[
-        str, typer.Option("--conditions", help=opt.CONDITIONS_HELP)
-    ] = "day,night,rain,fog",
+    groups: Groups = "0.150,80/20",
+    conditions: Conditions = "day,night,rain,fog",
     seeds: opt.Seeds = "0,1",
     duration: opt.Duration = 300.0,
-    controller: Annotated[
-        str,
-        typer.Option(
-            "--controller",
-            help="A controller that reads the approach view: "
-            + ", ".join(opt.APPROACH_CONTROLLERS)
-            + ".",
-        ),
-    ] = "lookahead",
+    controller: ApproachController = "lookahead",
     miss_rate: opt.MissRate = 0.0,
     latency: opt.Latency = 0.0,
     jobs: opt.Jobs = 0,
@@ -240,7 +240,7 @@ CountCounters = Annotated[
 
 def evaluate_count_command(
     fps: Annotated[str, typer.Option("--fps", help="Frame rates, e.g. '2,5,10'.")] = "2,5,10",
-    conditions: Annotated[str, typer.Option("--conditions", help=opt.CONDITIONS_HELP)] = "day",
+    conditions: Conditions = "day",
     detector: CountDetectors = "truth-boxes,bundled",
     tracker: CountTrackers = "bytetrack",
     counters: CountCounters = ALL_COUNTERS,

@@ -30,6 +30,7 @@ from signalsight.experiments.parsing import parse_seeds, parse_settings, split_n
 __all__ = [
     "CAMERAS",
     "EVAL_CONDITIONS",
+    "EVAL_CONDITION_CHOICES",
     "DetectEvalOptions",
     "config_dict",
     "evaluate_backend",
@@ -38,7 +39,8 @@ __all__ = [
     "parse_settings",
 ]
 
-EVAL_CONDITIONS = ("day", "dusk", "night", "rain")
+EVAL_CONDITIONS = ("day", "dusk", "night", "rain")  # the default
+EVAL_CONDITION_CHOICES = ("day", "dusk", "night", "rain", "fog", "hard")
 CAMERAS = ("north", "south", "east", "west")
 
 
@@ -281,8 +283,7 @@ def evaluate_detect_from_options(
     from signalsight.vision.detect.base import create_detector
     from signalsight.vision.labels import check_split
 
-    known = ("day", "dusk", "night", "rain", "fog", "hard")
-    conds = split_names(o.conditions, known, "--conditions")
+    conds = split_names(o.conditions, EVAL_CONDITION_CHOICES, "--conditions")
     seed_list = parse_seeds(o.seeds)
     for seed in seed_list:
         check_split(seed, "eval")
