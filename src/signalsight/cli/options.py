@@ -67,10 +67,10 @@ _DRIVER_NOTES = {"paper": "identical, deterministic", "sumo": "SUMO's default si
 def detector_backends() -> tuple[str, ...]:
     """The backends :func:`~signalsight.vision.detect.base.create_detector` knows, in the order
     of the notes above (the default, ``bundled``, first), any others after them."""
-    from signalsight.vision.detect.base import _BACKEND_MODULES
+    from signalsight.vision.detect.base import backend_names
 
     order = list(_BACKEND_NOTES)
-    return tuple(sorted(_BACKEND_MODULES, key=lambda n: order.index(n) if n in order else 99))
+    return tuple(sorted(backend_names(), key=lambda n: order.index(n) if n in order else 99))
 
 
 def _described(names: tuple[str, ...], notes: dict[str, str]) -> str:

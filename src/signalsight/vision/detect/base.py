@@ -22,6 +22,7 @@ import supervision as sv
 __all__ = [
     "DETECTORS",
     "Detector",
+    "backend_names",
     "check_frame",
     "create_detector",
     "empty_detections",
@@ -88,6 +89,15 @@ _BACKEND_MODULES = {
     "bundled": "signalsight.vision.detect.bundled",
     "bgsub": "signalsight.vision.detect.bgsub",
 }
+
+
+def backend_names() -> tuple[str, ...]:
+    """The names :func:`create_detector` takes.
+
+    >>> sorted(backend_names())
+    ['bgsub', 'bundled', 'darknet', 'onnx']
+    """
+    return tuple(_BACKEND_MODULES)
 
 
 def create_detector(name: str, **options: Any) -> Detector:
