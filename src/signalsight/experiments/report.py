@@ -8,6 +8,8 @@ from typing import Any
 
 from rich.table import Table
 
+from signalsight.sim.run_types import SENSORS, SensorKind
+
 __all__ = [
     "change_pct",
     "controller_table",
@@ -43,7 +45,7 @@ RUN_KINDS = ("fixed", "truth", "vision")  # fixed-time; smart with the truth / v
 def _kind(row: dict[str, Any]) -> str:
     if row["controller"] == "fixed":
         return "fixed"
-    sensor = "vision" if row.get("sensor") == "vision" else "truth"
+    sensor: str = SensorKind.VISION if row.get("sensor") == SensorKind.VISION else SensorKind.TRUTH
     return f"ours-{sensor}" if row.get("role") == "ours" else sensor
 
 
@@ -79,7 +81,7 @@ def _table_rows(
 ) -> tuple[list[str], list[list[str]]]:
     groups = _groups(rows, experiment)
     label = "flow (veh/s)" if experiment == 1 else "flow ratio"
-    smart_kinds = [k for k in ("truth", "vision") if any(k in g for g in groups)]
+    smart_kinds = [k for k in SENSORS if any(k in g for g in groups)]
     ours_kinds = [k for k in ("ours-truth", "ours-vision") if any(k in g for g in groups)]
     ours_name = next((g[k]["controller"] for g in groups for k in ours_kinds if k in g), "")
     if kind == "speed":
@@ -95,7 +97,7 @@ def _table_rows(
     header += [f"change {k}" for k in smart_kinds]
     header += [f"ours {ours_name} ({k.removeprefix('ours-')})" for k in ours_kinds]
     header += [f"change {ours_name} ({k.removeprefix('ours-')})" for k in ours_kinds]
-    if kind == "sumo" and "vision" in smart_kinds:
+    if kind == "sumo" and SensorKind.VISION in smart_kinds:
         header += ["counting accuracy"]
     body = []
     for g in groups:
@@ -110,7 +112,7 @@ def _table_rows(
         line += [_pct(change_pct(f[field], g[k][field])) if k in g else "—" for k in smart_kinds]
         line += [_fmt(g[k][field]) if k in g else "—" for k in ours_kinds]
         line += [_pct(change_pct(f[field], g[k][field])) if k in g else "—" for k in ours_kinds]
-        if kind == "sumo" and "vision" in smart_kinds:
+        if kind == "sumo" and SensorKind.VISION in smart_kinds:
             line.append(_acc(g["vision"].get("counting_accuracy")) if "vision" in g else "—")
         body.append(line)
     return header, body

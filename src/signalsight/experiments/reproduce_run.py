@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from signalsight.experiments.reproduce import Job, Reproduction
+from signalsight.sim.run_types import SENSORS
 
 __all__ = ["ReproduceOptions", "ReproduceRun", "reproduce_from_options", "vision_cost_line"]
 
@@ -93,7 +94,7 @@ def reproduce_from_options(
         experiments=experiments,
         workers=o.jobs,
         progress=progress,
-        sensors=("truth", "vision") if o.sensor == "both" else (o.sensor,),
+        sensors=SENSORS if o.sensor == "both" else (o.sensor,),
         controllers=extra,
         ours=ours,
     )
