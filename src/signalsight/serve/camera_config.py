@@ -11,6 +11,7 @@ from typing import Any
 from signalsight.control.junction import ConflictMatrix, Junction, Stage
 from signalsight.serve.tables import ConfigError, _rel, _table, _unknown
 from signalsight.vision.count import LaneSectors, lane_sectors_from_mapping
+from signalsight.vision.polygons import overlap_px2
 
 __all__ = ["CameraConfig", "cameras_config_toml", "parse_camera", "parse_junction"]
 
@@ -141,37 +142,17 @@ def parse_camera(base: Path, where: str, item: Any, lanes: set[str]) -> CameraCo
 
 
 def _check_overlaps(where: str, sectors: list[LaneSectors]) -> None:
-    """Two lanes of one camera whose sectors overlap would count one vehicle twice."""
-    from matplotlib.path import Path as PolygonPath
-
+    """Two lanes of one camera whose sectors overlap would count one vehicle twice (a shared
+    border is fine: the same rule as a lane's own two sectors)."""
     for i, a in enumerate(sectors):
         for b in sectors[i + 1 :]:
             for pa in (a.sector1_px, a.sector2_px):
                 for pb in (b.sector1_px, b.sector2_px):
-                    if _overlap(PolygonPath(pa), PolygonPath(pb), pa, pb):
+                    if overlap_px2(pa, pb) > 0:
                         raise ConfigError(
                             f"{where}: lanes {a.name!r} and {b.name!r} have overlapping sectors "
                             "(a vehicle in both would be counted twice)"
                         )
-
-
-def _overlap(pa: Any, pb: Any, a: tuple, b: tuple) -> bool:
-    # shrink each polygon a little towards its centre so that a shared border is no overlap
-    import numpy as np
-
-    def shrunk(poly: tuple) -> Any:
-        arr = np.asarray(poly, dtype=float)
-        c = arr.mean(axis=0)
-        return c + (arr - c) * 0.98
-
-    from matplotlib.path import Path as PolygonPath
-
-    sa, sb = shrunk(a), shrunk(b)
-    return bool(
-        PolygonPath(sa).contains_points(sb).any()
-        or PolygonPath(sb).contains_points(sa).any()
-        or PolygonPath(sa).intersects_path(PolygonPath(sb), filled=True)
-    )
 
 
 def _toml_points(points: tuple[tuple[float, float], ...]) -> str:

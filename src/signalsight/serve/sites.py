@@ -213,14 +213,14 @@ class SimulatedSite(_SiteBase):
         self.wiring.watched = self.watched
 
     def tick(self, k: int, t: float) -> CheckedMeasurements | None:
-        self.wiring.watched = self.watched
         return self.wiring.tick(k, t)
 
     def close(self) -> None:
         if self._sumo is not None:
             self._sumo.close()
             self._sumo = None
-            self.wiring.vision.close() if self.wiring.vision is not None else None
+            if self.wiring.vision is not None:
+                self.wiring.vision.close()
 
 
 class CameraSite(_SiteBase):
