@@ -1,3 +1,4 @@
+import itertools
 import threading
 
 import pytest
@@ -133,55 +134,111 @@ def test_read_junction_reads_the_rings_foes_and_program(tmp_path):
 # -- link monitor ----------------------------------------------------------------------------
 
 
+# a protected left (link 1, stage 0 ``G``) that is permitted (``g``) in stage 1 beside the
+# oncoming through (link 0), which it gives way to; link 2 crosses both
+FYA = ConflictMatrix.from_pairs(3, [(0, 1), (0, 2), (1, 2)], yields=[(1, 0)])
+
+
 @pytest.mark.parametrize(
-    ("trace", "problems"),
+    ("matrix", "trace", "problems"),
     [
         pytest.param(
+            CROSS,
             [(0, "GrGr"), (20, "yryr"), (24, "rrrr"), (26, "rGrG"), (40, "ryry"), (44, "rrrr")],
             [],
             id="clean-cycle",
         ),
-        pytest.param([(0, "GGrr")], ["links 0 and 1 conflict, both green"], id="conflict"),
-        pytest.param([(0, "GrGr"), (20, "rrrr")], ["no amber"] * 2, id="green-to-red"),
         pytest.param(
-            [(0, "GrGr"), (20, "yryr"), (23, "rrrr")], ["amber lasted 3.000"] * 2, id="short-amber"
+            CROSS, [(0, "GGrr")], [("conflict", "links 0 and 1 both green")], id="conflict"
         ),
         pytest.param(
+            CROSS,
+            [(0, "GrGr"), (20, "rrrr")],
+            [("sequence", "green -> red with no yellow")] * 2,
+            id="green-to-red",
+        ),
+        pytest.param(
+            CROSS,
+            [(0, "GrGr"), (20, "yryr"), (23, "rrrr")],
+            [("yellow", "yellow lasted 3.000")] * 2,
+            id="short-yellow",
+        ),
+        pytest.param(
+            CROSS,
             [(0, "GrGr"), (20, "yryr"), (24, "rrrr"), (25, "rGrG")],
-            ["all-red must last"] * 4,
-            id="short-all-red",
+            [("red", "red clearance must last")] * 4,
+            id="short-red-clearance",
         ),
         pytest.param(
+            CROSS,
             [(0, "GrGr"), (20, "yryr"), (24, "rGrG")],
-            ["no all-red"] * 4,
-            id="no-all-red",
+            [("red", "no red")] * 4,
+            id="no-red-clearance",
         ),
         pytest.param(
+            CROSS,
             [(0, "GrGr"), (20, "yGyr")],
-            ["while foe 0 amber", "while foe 2 amber"],
-            id="green-beside-amber",
+            [("red", "while foe 0 yellow"), ("red", "while foe 2 yellow")],
+            id="green-beside-yellow",
         ),
         pytest.param(
-            [(0, "GrGr"), (20, "yryr"), (22, "GrGr")],
-            ["ended into 'G'"] * 2,
-            id="amber-back-to-green",
+            CROSS,
+            [(0, "GrGr"), (20, "yryr"), (24, "GrGr")],
+            [("sequence", "yellow -> protected green")] * 2,
+            id="yellow-back-to-protected-green",
         ),
         pytest.param(
+            CROSS,
             [(0, "GrGr"), (20, "yryr"), (24, "rrrr"), (26, "rGrG"), (40, "rGgG")],
-            ["links 1 and 2 conflict", "links 2 and 3 conflict"],
+            [("conflict", "links 1 and 2 both green"), ("conflict", "links 2 and 3 both green")],
             id="permitted-green-without-a-yield",
         ),
-        pytest.param([(0, "GrGx")], ["unexpected link state 'x'"], id="bad-char"),
-        pytest.param([(0, "GrG")], ["expected 4 link states"], id="short-string"),
+        pytest.param(
+            CROSS, [(0, "GrGr"), (10, "GyGr")], [("sequence", "red -> yellow")], id="red-to-yellow"
+        ),
+        pytest.param(CROSS, [(0, "GrGx")], [("dual", "link 3 shows 'x'")], id="bad-char"),
+        pytest.param(
+            CROSS, [(0, "GrGu")], [("dual", "link 3 shows 'u'")], id="red-and-yellow-together"
+        ),
+        pytest.param(CROSS, [(0, "GrGO")], [("red_fail", "link 3 dark")], id="dark-link"),
+        pytest.param(
+            CROSS, [(0, "GrG")], [("red_fail", "expected 4 link states")], id="missing-link"
+        ),
+        # the protected left ends: G -> y -> r through the red clearance -> g beside the through
+        pytest.param(
+            FYA,
+            [(0, "rGr"), (20, "ryr"), (24, "rrr"), (26, "Ggr"), (40, "yyr"), (44, "rrr")],
+            [],
+            id="protected-left-yellow-then-permitted",
+        ),
+        pytest.param(
+            FYA,
+            [(0, "rGr"), (20, "Ggr")],
+            [("sequence", "G -> g with no yellow")],
+            id="protected-to-permitted-with-no-yellow",
+        ),
+        pytest.param(
+            FYA,
+            [(0, "rGr"), (20, "ryr"), (24, "Ggr")],
+            [("red", "leaves its yellow: no red")],
+            id="permitted-straight-from-yellow-as-the-through-starts",
+        ),
     ],
 )
-def test_link_monitor_step_sequences(trace, problems):
-    m = LinkMonitor(CROSS, amber_s=4.0, all_red_s=2.0)
+def test_link_monitor_judges_every_transition(matrix, trace, problems):
+    m = LinkMonitor(matrix, amber_s=4.0, all_red_s=2.0)
     for t, links in trace:
         m.observe(float(t), links)
     assert len(m.problems) == len(problems), [p.reason for p in m.problems]
-    for p, expected in zip(m.problems, problems, strict=True):
-        assert expected in p.reason
+    for p, (kind, expected) in zip(m.problems, problems, strict=True):
+        assert p.kind == kind and expected in p.reason, p
+
+
+def test_every_link_transition_has_one_rule():
+    from signalsight.control.monitor import TRANSITIONS
+
+    chars = "Ggyr"
+    assert set(TRANSITIONS) == {(a, b) for a in chars for b in chars if a != b}
 
 
 def test_link_monitor_check_does_not_record():
@@ -537,3 +594,141 @@ def test_guard_observes_another_logic_and_takes_over_safely():
     # the take-over cleared with the rules' amber and all-red, then ran the fallback plan
     assert head.links[:3] == ["ryry", "rrrr", "GrGr"]
     assert guard.violations == len(problems)
+
+
+# -- issue 24: loss of protection, the service bound, a clean take-over -------------------------
+
+# stage 0: through 0 protected, left 1 permitted beside it (gives way to 0); stage 1: left 1
+# protected, through 0 red; stage 2: the cross street (link 2)
+FYA_J = Junction((Stage("Ggr", 4.0, 2.0), Stage("rGr", 4.0, 2.0), Stage("rrG", 4.0, 2.0)), FYA)
+
+
+def test_the_end_of_a_protected_left_shows_yellow_then_red_before_the_permissive_green():
+    guard, head, _ = make_guard(FYA_J, fallback=(10.0, 10.0, 10.0))
+    guard.start(0.0, stage=1)
+    for t, req in [
+        (10.0, SignalState(1, A, 10.0, next_stage=0)),
+        (14.0, SignalState(1, R, 14.0, next_stage=0)),
+        (16.0, SignalState(0, G, 16.0)),
+    ]:
+        guard.step(t, req)
+    assert head.links == ["rGr", "ryr", "rrr", "Ggr"]
+    assert guard.violations == 0 and guard.monitor.problems == []
+
+
+def run_sequencer(controller, junction, seconds=3600.0, tick=1.0, **rules):
+    from signalsight.control.signal import SignalSequencer
+
+    head = RecordingHead()
+    n = junction.n_stages
+    seq = SignalSequencer(
+        head, TimingRules(n_phases=n, **rules), GuardConfig(junction, fallback_greens_s=(10.0,) * n)
+    )
+    seq.start(0.0)
+    t = 0.0
+    while t < seconds:
+        t += tick
+        seq.step(t, controller(t, seq.state))
+    return seq, head
+
+
+def green_starts(seq):
+    starts: dict[int, list[float]] = {}
+    for tr in seq.transitions:
+        if tr.state.interval is G:
+            starts.setdefault(tr.state.stage, []).append(tr.t_s)
+    return starts
+
+
+def assert_served_within(seq, n, bound, end):
+    starts = green_starts(seq)
+    for k in range(n):
+        times = [0.0, *starts.get(k, [])] if k else starts.get(k, [])
+        assert times, f"stage {k} never served"
+        gaps = [b - a for a, b in itertools.pairwise(times)] + [end - times[-1]]
+        assert max(gaps) <= bound + 1e-6, (k, max(gaps), times[:10])
+
+
+THREE_J = Junction.from_link_stages([0, 1, 2], ConflictMatrix.all_conflicting(3), 4.0, 2.0)
+
+
+@pytest.mark.parametrize(
+    "adversary",
+    [
+        pytest.param(lambda t, s: Decision(True, 2 if s.stage == 0 else 0), id="alternate-0-2"),
+        pytest.param(lambda t, s: Decision(True, 0 if s.stage else 2), id="never-stage-1"),
+        pytest.param(lambda t, s: HOLD, id="never-end-a-green"),
+        pytest.param(lambda t, s: Decision(t % 7 == 0, 2 if s.stage != 2 else 0), id="late-ends"),
+    ],
+)
+def test_the_guard_serves_every_stage_within_the_max_cycle_whatever_the_controller_asks(
+    adversary,
+):
+    seq, _ = run_sequencer(adversary, THREE_J, max_cycle_s=90.0, max_green_s=200.0)
+    assert_served_within(seq, 3, 90.0, 3600.0)
+    assert seq.guard.violations == 0
+
+
+def test_a_per_stage_max_red_is_held():
+    from signalsight.control.signal import SignalSequencer
+
+    head = RecordingHead()
+    seq = SignalSequencer(
+        head,
+        TimingRules(n_phases=3, max_cycle_s=120.0),
+        GuardConfig(THREE_J, fallback_greens_s=(10.0,) * 3, max_red_s=(None, 40.0, None)),
+    )
+    seq.start(0.0)
+    ends: list[float] = []
+    t = 0.0
+    while t < 1800.0:
+        t += 1.0
+        before = seq.state
+        seq.step(t, Decision(True, 2 if before.stage == 0 else 0))
+        if before.is_green(1) and not seq.state.is_green(1):
+            ends.append(t)
+    starts = green_starts(seq)[1]
+    waits = [s - e for e, s in zip(ends, starts[1:], strict=False)]
+    assert waits and max(waits) <= 40.0 + 1e-6
+    assert seq.guard.service_overrides > 0
+
+
+def test_a_max_red_too_short_for_the_other_stages_is_refused():
+    with pytest.raises(ValueError, match="max red 20"):
+        make_guard_cfg = GuardConfig(THREE_J, max_red_s=(None, 20.0, None))
+        SignalGuard(RecordingHead(), TimingRules(n_phases=3), make_guard_cfg)
+
+
+def test_take_over_completes_a_running_yellow_and_the_red_clearance():
+    guard, head, _ = make_guard()
+    guard.observe(0.0, "GrGr")
+    guard.observe(20.0, "yryr")
+    problems = guard.observe(21.0, "yrGO")  # a dark link: the other logic has failed
+    assert problems and guard.in_fallback and guard.violations == len(problems)
+    guard.take_over(21.0, problems[0].reason)
+    t, shown = 21.0, [(21.0, head.links[-1])]
+    while t < 40.0:
+        t += 0.5
+        guard.step(t, guard.state)
+        if head.links[-1] != shown[-1][1]:
+            shown.append((t, head.links[-1]))
+    # link 2, shown green at 21 s, gets a whole yellow (link 0's, from 20 s, runs on with it),
+    # the dark link 3 goes red, then 2 s red clearance, then the fallback's green
+    assert shown[:3] == [(21.0, "yryr"), (25.0, "rrrr"), (27.0, "rGrG")]
+    assert guard.violations == len(problems)
+    assert guard.shown_log[:3] == [(0.0, "GrGr"), (20.0, "yryr"), (21.0, "yrGO")]
+
+
+def test_take_over_of_a_yellow_alone_runs_only_what_is_left_of_it():
+    guard, head, _ = make_guard()
+    guard.observe(0.0, "GrGr")
+    guard.observe(20.0, "yryr")
+    guard.take_over(22.0, "operator")
+    t, shown = 22.0, [(22.0, head.links[-1])]
+    while t < 40.0:
+        t += 0.5
+        guard.step(t, guard.state)
+        if head.links[-1] != shown[-1][1]:
+            shown.append((t, head.links[-1]))
+    assert shown[:3] == [(22.0, "yryr"), (24.0, "rrrr"), (26.0, "rGrG")]
+    assert guard.violations == 0 and guard.monitor.problems == []

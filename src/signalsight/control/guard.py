@@ -6,12 +6,22 @@
 * Every requested state change is checked; one that would break a rule is **refused** and replaced
   by the safe sequence — the clearance in progress is finished, then a fixed fallback plan runs —
   and the refusal is counted and logged with its reason.
+* It bounds every stage's wait, whatever the controller asks: each stage's green starts within
+  ``max_cycle_s`` of its previous green start (and within its maximum red after its previous
+  green, where :attr:`GuardConfig.max_red_s` sets one). A green is ended in time for that, and a
+  next stage that would make another stage miss its bound is replaced by the stage whose bound
+  comes first (earliest deadline first, which meets every bound whenever any order can; each such
+  replacement is counted in :attr:`SignalGuard.service_overrides` and logged). The bound holds
+  for every stage with demand (:meth:`SignalGuard.set_calls`, from the detection); without
+  detection every stage counts as having demand (a recall on every stage).
 * Every per-link state string it emits is checked by a
   :class:`~signalsight.control.monitor.LinkMonitor` and handed to the head together with the
-  state, so the head shows exactly the string that was checked.
-* Where another logic drives the lights (SUMO's own actuated program), :meth:`SignalGuard.observe`
-  checks every string it shows, and :meth:`SignalGuard.take_over` clears the junction and runs the
-  fallback plan on the first problem.
+  state, so the head shows exactly the string that was checked. Any problem the monitor sees is a
+  refusal: counted in :attr:`SignalGuard.violations` and latched into the fallback.
+* Where another logic drives the lights (SUMO's own actuated program), :meth:`SignalGuard.preview`
+  judges the states it could show next before they reach the lights, :meth:`SignalGuard.observe`
+  checks every string it shows, and :meth:`SignalGuard.take_over` completes the running yellows
+  and red clearances and runs the fallback plan.
 
 The :class:`~signalsight.control.signal.SignalSequencer` builds its guard and sends every state
 through it; nothing else holds the head.
@@ -21,7 +31,8 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from collections.abc import Collection
+from dataclasses import dataclass, replace
 from typing import Any
 
 from signalsight.control.eventlog import NULL_LOG, EventLog
@@ -50,11 +61,14 @@ class GuardConfig:
         release_after_cycles: complete fallback cycles without a new fault after which the
             requester gets control back at a green start; ``None`` latches the fallback until
             :meth:`SignalGuard.reset` (a hardware monitor's behaviour).
+        max_red_s: per stage, the longest it may wait for its green after its previous green
+            ended (``None`` for a stage, or for all: only the max cycle bounds it).
     """
 
     junction: Junction | None = None
     fallback_greens_s: tuple[float, ...] | None = None
     release_after_cycles: int | None = 1
+    max_red_s: tuple[float | None, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.fallback_greens_s is not None and any(
@@ -63,6 +77,10 @@ class GuardConfig:
             raise ValueError(
                 f"fallback greens must be finite and > 0 s, got {self.fallback_greens_s}"
             )
+        if self.max_red_s is not None and any(
+            m is not None and not (math.isfinite(m) and m > 0) for m in self.max_red_s
+        ):
+            raise ValueError(f"max reds must be finite and > 0 s, got {self.max_red_s}")
         if self.release_after_cycles is not None and self.release_after_cycles < 1:
             raise ValueError(
                 f"release_after_cycles must be >= 1 or None, got {self.release_after_cycles}"
@@ -136,6 +154,19 @@ class SignalGuard:
         )
         if len(fallback) != n:
             raise ValueError(f"expected {n} fallback greens, got {fallback}")
+        max_red = cfg.max_red_s or (None,) * n
+        if len(max_red) != n:
+            raise ValueError(f"expected {n} max reds (one per stage), got {cfg.max_red_s}")
+        for k, m in enumerate(max_red):
+            # after stage k's green: its clearance, then every other stage's minimum and clearance
+            need = sum(rules.min_green_s + st.clearance_s for st in junction.stages)
+            need -= rules.min_green_s
+            if m is not None and m < need - _EPS:
+                raise ValueError(
+                    f"max red {m} s of stage {k} cannot hold the other stages' minimum greens "
+                    f"and the clearances (= {need} s)"
+                )
+        self._max_red = tuple(max_red)
         self._fallback_greens = tuple(
             min(max(g, rules.min_green_s), rules.max_green_s) for g in fallback
         )
@@ -149,16 +180,22 @@ class SignalGuard:
 
     def reset(self) -> None:
         self._state: SignalState | None = None
-        self._cycle_start_s = 0.0
-        self._last_green_stage: int | None = None
+        n = self._junction.n_stages
+        self._green_start_s = [0.0] * n  # each stage's last green start (or the run's start)
+        self._green_end_s = [0.0] * n  # each stage's last green end (or the run's start)
         self._fallback = False
         self._fallback_greens_served = 0
         self._fallback_reasons: set[str] = set()
-        self._override: tuple[SignalState, str] | None = None
+        # a take-over in progress: the state, its string, its yellow and its red clearance
+        self._override: tuple[SignalState, str, float, float] | None = None
         self.refusals: list[Refusal] = []
         self.faults: list[Refusal] = []
         self.fallback_entries = 0
+        self.service_overrides = 0
+        self._tick_s = 0.0  # the interval between step times, learnt from them
+        self._last_step_s = -math.inf
         self.last_links = ""
+        self.shown_log: list[tuple[float, str]] = []
         self.monitor.reset()
 
     # -- what others may read ------------------------------------------------------------------
@@ -178,7 +215,8 @@ class SignalGuard:
 
     @property
     def violations(self) -> int:
-        """Refused requests (each a would-be rule violation) plus controller faults."""
+        """Refused requests (each a would-be rule violation), every problem the monitor saw on a
+        string at the lights, and controller faults."""
         return len(self.refusals) + len(self.faults)
 
     @property
@@ -190,17 +228,69 @@ class SignalGuard:
         s = self._junction.stages[state.stage]
         return s.amber_s, s.all_red_s
 
-    def green_deadline_s(self, state: SignalState) -> float:
-        """Latest end of ``state``'s green: its max green, or earlier where the max cycle needs
-        the time for the remaining stages' minimum greens and clearances — never before its
-        minimum green."""
+    def service_deadline_s(self, stage: int) -> float:
+        """Latest start of ``stage``'s next green: ``max_cycle_s`` after its last green start,
+        or its max red after its last green end where one is set (the service bound)."""
+        due = self._green_start_s[stage] + self._rules.max_cycle_s
+        max_red = self._max_red[stage]
+        if max_red is not None:
+            due = min(due, self._green_end_s[stage] + max_red)
+        return due
+
+    def _deadlines(self, green: SignalState) -> dict[int, float]:
+        """Per stage, the latest start of its next green while ``green`` runs (the green stage's
+        own: ``max_cycle_s`` after this green's start)."""
+        deadlines = {k: self.service_deadline_s(k) for k in range(self._junction.n_stages)}
+        deadlines[green.stage] = green.since_s + self._rules.max_cycle_s
+        return deadlines
+
+    def _service_order(self, green: SignalState, first: int | None = None) -> list[int]:
+        """Every stage in the order that meets the service bounds best after ``green`` ends:
+        ``first`` (if given), then earliest deadline first (the current stage with its next
+        deadline; never first, as a stage cannot follow itself)."""
         r = self._rules
         stages = self._junction.stages
-        later = range(state.stage + 1, len(stages))
-        cycle_end = self._cycle_start_s + r.max_cycle_s - len(later) * r.min_green_s
-        cycle_end -= sum(stages[k].clearance_s for k in (state.stage, *later))
-        latest = min(state.since_s + r.max_green_s, cycle_end)
+        deadlines = self._deadlines(green)
+        # a bound on a green's start is one on its end (start + minimum green + clearance):
+        # sorted by that, the order is Jackson's, which keeps every bound whenever one can
+        due = {k: d + r.min_green_s + stages[k].clearance_s for k, d in deadlines.items()}
+        rest = sorted((k for k in deadlines if k != first), key=lambda k: (due[k], k))
+        if first is None and rest[0] == green.stage:  # a stage cannot follow itself
+            rest[0], rest[1] = rest[1], rest[0]
+        return ([first] if first is not None else []) + rest
+
+    def _latest_end_s(self, green: SignalState, first: int | None = None) -> float:
+        """Latest end of ``green`` that still starts every stage by its deadline when the
+        stages follow :meth:`_service_order` with their minimum greens."""
+        r = self._rules
+        stages = self._junction.stages
+        deadlines = self._deadlines(green)
+        wait = stages[green.stage].clearance_s
+        latest = math.inf
+        for k in self._service_order(green, first):
+            latest = min(latest, deadlines[k] - wait)
+            wait += r.min_green_s + stages[k].clearance_s
+        return latest
+
+    def green_deadline_s(self, state: SignalState) -> float:
+        """Latest end of ``state``'s green: its max green, or earlier where another stage's
+        service bound needs the time (every stage's minimum green and clearance in
+        earliest-deadline order; on the grid of the step times seen, so that the last step
+        before the bound ends it) — never before its minimum green."""
+        r = self._rules
+        latest = self._latest_end_s(state)
+        if self._tick_s > 0 and math.isfinite(latest):
+            ticks = math.floor((latest - state.since_s) / self._tick_s + 1e-6)
+            latest = state.since_s + ticks * self._tick_s
+        latest = min(state.since_s + r.max_green_s, latest)
         return max(latest, state.since_s + r.min_green_s)
+
+    def _served_target(self, t_s: float, green: SignalState, to: int) -> int:
+        """``to``, or the stage whose bound comes first where serving ``to`` next would make a
+        stage miss its bound."""
+        if t_s <= self._latest_end_s(green, first=to) + _EPS:
+            return to
+        return next(k for k in self._service_order(green) if k != green.stage)
 
     def check_plan(self, greens_s: object) -> str | None:
         """Why a fixed plan may not run at this junction, or ``None`` (see
@@ -216,11 +306,9 @@ class SignalGuard:
             raise ValueError(f"stage must be in 0..{n - 1}, got {stage}")
         self.reset()
         state = SignalState(stage, Interval.GREEN, t_s)
-        r = self._rules
-        # a run that starts mid-cycle counts the earlier stages as if they had their minimums
-        self._cycle_start_s = t_s - sum(
-            r.min_green_s + self._junction.stages[k].clearance_s for k in range(stage)
-        )
+        # every stage's wait counts from the start
+        self._green_start_s = [t_s] * n
+        self._green_end_s = [t_s] * n
         links = self._junction.links(state)
         problems = self.monitor.check(t_s, links)
         if problems:
@@ -239,8 +327,26 @@ class SignalGuard:
             log.warning("guard: fault at %.1f s: %s", t_s, reason)
         self._enter_fallback(t_s, reason)
 
+    def set_calls(self, t_s: float, calls: Collection[int]) -> None:
+        """The stages with demand at ``t_s`` (a vehicle waiting or approaching on one of their
+        lanes, or a lane whose detection has failed). The service bound holds for a stage while
+        it has demand: a stage without one is not forced in, and its wait counts from the first
+        moment it has demand again (or its last green, if later). Never called: every stage has
+        demand all the time (no detection: a recall on every stage)."""
+        cur = self._state
+        for k in range(self._junction.n_stages):
+            if k in calls or (cur is not None and cur.is_green(k)):
+                continue
+            self._green_start_s[k] = max(self._green_start_s[k], t_s)
+            self._green_end_s[k] = max(self._green_end_s[k], t_s)
+
     def step(self, t_s: float, requested: SignalState) -> SignalState:
         cur = self.state
+        if t_s > self._last_step_s + _EPS:
+            if math.isfinite(self._last_step_s):  # the shortest interval seen
+                dt = t_s - self._last_step_s
+                self._tick_s = dt if self._tick_s <= 0 else min(self._tick_s, dt)
+            self._last_step_s = t_s
         if t_s < cur.since_s - _EPS:
             self._refuse(t_s, cur, requested, f"time {t_s} s is before the state start")
             return cur
@@ -263,18 +369,55 @@ class SignalGuard:
             else:
                 self._refuse(t_s, cur, requested, reason)
                 nxt = self._safe_next(t_s)
+        nxt = self._within_bounds(t_s, cur, nxt)
         if nxt != cur:
             links = self._links_of(nxt)
             problems = self.monitor.check(t_s, links)
             if problems:
-                # cannot happen with a valid junction and the checks above: show all red
+                # cannot happen with a valid junction and the checks above: the lights keep what
+                # they show, and the fallback's safe sequence goes on from it
                 self._refuse(t_s, cur, nxt, "; ".join(p.reason for p in problems))
-                nxt = SignalState(cur.stage, Interval.ALL_RED, t_s, cur.next_stage)
-                links = self._all_red_from(self.monitor.links or "")
+                return cur
             self._show(t_s, nxt, links)
         return self.state
 
+    def _within_bounds(self, t_s: float, cur: SignalState, nxt: SignalState) -> SignalState:
+        """``nxt``, its next stage replaced where it would make another stage miss its bound."""
+        n = self._junction.n_stages
+        if not (cur.interval is Interval.GREEN and nxt.interval is Interval.AMBER):
+            return nxt
+        wanted = nxt.target(n)
+        to = self._served_target(t_s, cur, wanted)
+        if to == wanted:
+            return nxt
+        self.service_overrides += 1
+        self._log.write(
+            "service",
+            t_s,
+            stage=cur.stage,
+            requested=wanted,
+            served=to,
+            reason=f"stage {to} is due by {self.service_deadline_s(to):.1f} s",
+        )
+        return replace(nxt, next_stage=to)
+
     # -- another logic at the lights -----------------------------------------------------------
+    def preview(self, t_s: float, links: str) -> list[LinkProblem]:
+        """Judge a string another logic (SUMO's own program) could show from ``t_s`` on, before
+        it reaches the lights. Each problem is a refusal (counted in :attr:`violations`); the
+        caller must then keep it off the lights with :meth:`take_over`. Nothing is shown."""
+        if links == self.last_links:
+            return []
+        problems = self.monitor.check(t_s, links)
+        for p in problems:
+            record = Refusal(t_s, "external program (next state)", links, f"{p.kind}: {p.reason}")
+            self.refusals.append(record)
+            self._log.write("refusal", t_s, **record.fields())
+            log.warning(
+                "guard: the external program would show %s at %.1f s: %s", links, t_s, p.reason
+            )
+        return problems
+
     def observe(self, t_s: float, links: str) -> list[LinkProblem]:
         """Check a state string another logic (SUMO's own program) shows from ``t_s`` on.
 
@@ -284,30 +427,55 @@ class SignalGuard:
             return []
         problems = self.monitor.observe(t_s, links)
         self.last_links = links
-        for p in problems:
-            record = Refusal(t_s, "external program", links, p.reason)
-            self.refusals.append(record)
-            self._log.write("refusal", t_s, **record.fields())
-            log.warning("guard: the external program showed %s at %.1f s: %s", links, t_s, p.reason)
+        self.shown_log.append((t_s, links))
+        self._count(t_s, "external program", links, problems)
         return problems
 
     def take_over(self, t_s: float, reason: str) -> SignalState:
-        """Take the lights from another logic: every green link goes amber for the rules' amber,
-        then all-red, then the fallback plan runs (from the stage after the one that was green)."""
+        """Take the lights from another logic, with no cut clearance: every green link turns
+        yellow; a link already yellow stays yellow until its minimum yellow is complete; all
+        yellows end together, then every link is red for the red clearance (counted from the
+        last yellow's end), then the fallback plan runs from the stage after the one that was
+        green. With nothing green or yellow, the red clearance left over runs first."""
         shown = self.monitor.links or ""
+        r = self._rules
         greens = {i for i, c in enumerate(shown) if c in GREEN_CHARS}
+        yellows = [i for i, c in enumerate(shown) if c == "y"]
         overlap = [len(greens & s.green_links) for s in self._junction.stages]
         stage = overlap.index(max(overlap))
         self._enter_fallback(t_s, reason)
-        if greens:
+        # the service bounds count from the take-over
+        n = self._junction.n_stages
+        self._green_start_s, self._green_end_s = [t_s] * n, [t_s] * n
+        if greens or yellows:
+            # a running yellow finishes its minimum; new yellows get the whole one
+            ends = [self.monitor.since_s(i) + r.amber_s for i in yellows]
+            if greens:
+                ends.append(t_s + r.amber_s)
+            amber_s = max(max(ends) - t_s, 0.0)
             state = SignalState(stage, Interval.AMBER, t_s)
-            links = "".join("y" if c in GREEN_CHARS else "r" for c in shown)
+            links = "".join("y" if c in GREEN_CHARS or c == "y" else "r" for c in shown)
+            if amber_s <= _EPS:  # the yellows are done: red clearance from now
+                state = SignalState(stage, Interval.ALL_RED, t_s)
+                links = self._all_red_from(shown)
+                amber_s = 0.0
         else:
+            # all red already: whatever red clearance is left since the last yellow ended
+            amber_s = 0.0
             state = SignalState(stage, Interval.ALL_RED, t_s)
             links = self._all_red_from(shown)
-        self._override = (state, links)
+        self._override = (state, links, amber_s, self._red_left_s(t_s, shown))
         self._show(t_s, state, links)
         return state
+
+    def _red_left_s(self, t_s: float, shown: str) -> float:
+        """The red clearance still owed at ``t_s``: all of it after a yellow, or what is left
+        since the last link turned red."""
+        r = self._rules
+        if any(c != "r" for c in shown):
+            return r.all_red_s
+        last_red = max((self.monitor.since_s(i) for i in range(len(shown))), default=-math.inf)
+        return min(max(last_red + r.all_red_s - t_s, 0.0), r.all_red_s)
 
     # -- internals -----------------------------------------------------------------------------
     def _all_red_from(self, shown: str) -> str:
@@ -378,9 +546,10 @@ class SignalGuard:
         n = self._junction.n_stages
         elapsed = t_s - cur.since_s
         amber_s, all_red_s = self.clearance_s(cur)
-        taken_over = self._override is not None and self._override[0] == cur
-        if taken_over:  # clearing another logic's state: the rules' amber, then always all-red
-            amber_s = r.amber_s
+        override = self._override
+        taken_over = override is not None and override[0] == cur
+        if override is not None and taken_over:  # clearing another logic's state
+            _, _, amber_s, all_red_s = override  # its yellows completed, then red
         if cur.interval is Interval.GREEN:
             target = self._fallback_greens[cur.stage]
             due = elapsed >= target - _EPS or t_s >= self.green_deadline_s(cur) - _EPS
@@ -390,7 +559,7 @@ class SignalGuard:
         if cur.interval is Interval.AMBER:
             if elapsed < amber_s - _EPS:
                 return cur
-            if all_red_s <= _EPS and not taken_over:
+            if all_red_s <= _EPS:
                 return SignalState(cur.target(n), Interval.GREEN, t_s)
             return SignalState(cur.stage, Interval.ALL_RED, t_s, cur.next_stage)
         if elapsed >= all_red_s - _EPS:
@@ -401,7 +570,7 @@ class SignalGuard:
         """The string ``state`` shows: the junction's, or during a take-over the clearance of
         whatever the other logic had shown."""
         if self._override is not None:
-            shown, links = self._override
+            shown, links, _, _ = self._override
             if state == shown:
                 return links
             if (
@@ -412,14 +581,27 @@ class SignalGuard:
                 return self._all_red_from(links)
         return self._junction.links(state)
 
+    def _count(self, t_s: float, current: str, links: str, problems: list[LinkProblem]) -> None:
+        """Every problem the monitor saw at the lights: a refusal, latched into the fallback."""
+        for p in problems:
+            record = Refusal(t_s, current, links, f"{p.kind}: {p.reason}")
+            self.refusals.append(record)
+            self._log.write("refusal", t_s, **record.fields())
+            log.warning("guard: %s shown at %.1f s: %s", links, t_s, p.reason)
+        if problems:
+            self._enter_fallback(t_s, problems[0].reason)
+
     def _show(self, t_s: float, state: SignalState, links: str) -> None:
         if self._override is not None and self._override[0] != state:
-            self._override = (state, links) if state.interval is Interval.ALL_RED else None
+            if state.interval is Interval.ALL_RED:
+                self._override = (state, links, self._override[2], self._override[3])
+            else:
+                self._override = None
+        prev = self._state
+        if prev is not None and prev.interval is Interval.GREEN and state != prev:
+            self._green_end_s[prev.stage] = t_s
         if state.interval is Interval.GREEN:
-            # a cycle starts where the stage order wraps (stage 0 after the last stage)
-            if self._last_green_stage is not None and state.stage <= self._last_green_stage:
-                self._cycle_start_s = t_s
-            self._last_green_stage = state.stage
+            self._green_start_s[state.stage] = t_s
             if self._fallback and self._state is not None:
                 self._fallback_greens_served += 1
                 release = self._config.release_after_cycles
@@ -430,7 +612,10 @@ class SignalGuard:
                     self._fallback = False
                     self._fallback_reasons.clear()
                     self._log.write("mode", t_s, mode="guard_normal", reason="fallback served")
-        self.monitor.observe(t_s, links)
+        problems = self.monitor.observe(t_s, links)
         self._state = state
+        if links != self.last_links:
+            self.shown_log.append((t_s, links))
         self.last_links = links
         self._head.apply(state, links)
+        self._count(t_s, _describe(state), links, problems)

@@ -6,7 +6,9 @@ A *stage* is a green phase of the junction's program: the links it shows ``G`` (
 and the amber and all-red that follow it. Between two stages the link states are derived, one rule
 per link (what a signal engineer's intergreen table says):
 
-* green in both stages: it stays green (no needless amber);
+* green in both stages: it stays green (no needless amber) — unless it loses its protection
+  (``G`` now, ``g`` next: a protected left becoming permissive), which is a loss of right of way
+  like any other: amber, then red through the all-red, then ``g``;
 * green now, red in the next stage: amber for the stage's amber time, then red;
 * red now: red until the next stage's green starts, after the all-red.
 
@@ -308,7 +310,7 @@ class Junction:
         nxt = self.stages[state.target(self.n_stages)].green
         chars = []
         for a, b in zip(now, nxt, strict=True):
-            if a in GREEN_CHARS and b in GREEN_CHARS:
+            if a in GREEN_CHARS and b in GREEN_CHARS and not (a == "G" and b == "g"):
                 chars.append(a)
             elif a in GREEN_CHARS and state.interval is Interval.AMBER:
                 chars.append("y")

@@ -12,6 +12,8 @@ request can never leave the two apart.
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 from signalsight.control.eventlog import NULL_LOG, EventLog
 from signalsight.control.guard import GuardConfig, SignalGuard
 from signalsight.control.state import (
@@ -84,13 +86,18 @@ class SignalSequencer:
         self.transitions.append(Transition(t_s, self._state))
         return self.state
 
-    def step(self, t_s: float, decision: Decision) -> SignalState:
+    def step(
+        self, t_s: float, decision: Decision, calls: Collection[int] | None = None
+    ) -> SignalState:
         """Apply ``decision`` at ``t_s`` and return the state that holds from ``t_s`` on.
 
         A ``decision`` that is not a :class:`Decision` (a controller that answered nothing) is a
-        fault: the guard's fallback plan takes over.
+        fault: the guard's fallback plan takes over. ``calls``: the stages with demand now, for the
+        guard's service bound (:meth:`SignalGuard.set_calls`); ``None``: every stage.
         """
         s = self.state
+        if calls is not None:
+            self._guard.set_calls(t_s, calls)
         r = self._rules
         if not isinstance(decision, Decision):
             self._guard.fault(t_s, f"expected a Decision from the controller, got {decision!r}")
