@@ -35,7 +35,11 @@ Routes = Annotated[
 ]
 Additional = Annotated[
     list[Path] | None,
-    typer.Option("--additional", help="Additional file(s) for --net. Repeatable."),
+    typer.Option(
+        "--additional",
+        help="SUMO additional file(s) (vTypes, detectors, outputs such as edgeData): with --net, "
+        "or beside a --sumocfg's own. Repeatable.",
+    ),
 ]
 Tls = Annotated[
     str | None,
@@ -85,6 +89,24 @@ EventLog = Annotated[
     ),
 ]
 
+CheckTlsStates = Annotated[
+    bool,
+    typer.Option(
+        "--check-tls-states",
+        help="Have SUMO record the signal states it displayed and check them after the run, "
+        "independently of the guard and against the guard's log; one summary line on stderr, "
+        "exit status 1 on a problem.",
+    ),
+]
+TlsStates = Annotated[
+    Path | None,
+    typer.Option(
+        "--tls-states",
+        help="Keep SUMO's record of the displayed signal states (SaveTLSStates) in this file "
+        "(implies --check-tls-states).",
+    ),
+]
+
 
 def simulate(
     left: Left = None,
@@ -116,12 +138,22 @@ def simulate(
     miss_rate: opt.MissRate = 0.0,
     latency: opt.Latency = 0.0,
     video: opt.Video = None,
+    check_tls_states: CheckTlsStates = False,
+    tls_states: TlsStates = None,
     as_json: opt.Json = False,
 ) -> None:
     """Simulate one scenario under one controller: the paper's rings or your SUMO junction.
 
     Examples: signalsight simulate --group 80/20 --controller actuated --sensor truth --json;
-    signalsight simulate --sumocfg my.sumocfg --controller max-pressure --warmup 300
+    signalsight simulate --sumocfg my.sumocfg --controller max-pressure --warmup 300;
+    signalsight simulate --sumocfg my.sumocfg --additional detectors.add.xml --check-tls-states
+
+    Safety: every signal change passes the guard. Every link that loses its right of way \
+(including protected to permitted, G to g) shows yellow (>= 4 s), then red; a green starts \
+only after the red clearance (>= 2 s); every stage's green starts within the max cycle \
+(120 s) of its previous one, whatever the controller asks; under SUMO's own logics each phase \
+SUMO may switch to is judged before it reaches the lights. guard_violations counts every \
+refusal and fault, service_overrides each next stage the guard replaced to keep that bound.
     """
     from signalsight.experiments.simulate import SimulateOptions, simulate_from_options
     from signalsight.provenance import provenance
@@ -131,10 +163,35 @@ def simulate(
         run = simulate_from_options(options, on_start=say)
     for path in run.written:
         err.print(f"wrote {path}")
+    check = run.result.tls_check
+    if check is not None:
+        err.print(tls_check_line(check), highlight=False, soft_wrap=True)
     if as_json:
         print_json({**run.row, "provenance": provenance()})
-        return
-    _print_row(run.row, run.choice.is_ring)
+    else:
+        _print_row(run.row, run.choice.is_ring)
+    if check is not None and (check["n_problems"] or check["agrees_with_guard"] is False):
+        raise typer.Exit(1)
+
+
+def tls_check_line(check: dict[str, Any]) -> str:
+    """One line on the independent check of the displayed signal states."""
+    line = f"tls-state check: {check['n_states']} states SUMO displayed, "
+    line += f"{check['n_problems']} problem{'' if check['n_problems'] == 1 else 's'}"
+    if check["problems"]:
+        line += f" (first: {check['problems'][0]})"
+    if check["agrees_with_guard"] is None:
+        line += "; the guard kept no log to compare with"
+    elif check["agrees_with_guard"]:
+        line += "; agrees with the guard's log"
+    else:
+        line += (
+            f"; {check['n_disagreements']} disagreement(s) with the guard's log "
+            f"(first: {check['disagreements'][0]})"
+        )
+    if check.get("record"):
+        line += f"; record {check['record']}"
+    return line
 
 
 _RING_KEYS = (

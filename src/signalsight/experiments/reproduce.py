@@ -122,6 +122,7 @@ def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
         "mean_cycle_s": result.mean_cycle_s,
         "n_cycles": len(result.cycles),
         "guard_violations": result.guard_violations,
+        "service_overrides": result.service_overrides,
         "duration_s": result.config.duration_s,
         "seed": result.config.seed,
         "qmax_veh_h": result.config.qmax_veh_h,

@@ -142,6 +142,7 @@ def net_row(result: RunResult) -> dict[str, Any]:
         "duration_s": result.period_s[1] - result.period_s[0],
         **m,
         "guard_violations": result.guard_violations,
+        "service_overrides": result.service_overrides,
         "counting_accuracy": result.counting_accuracy,
         "mean_cycle_s": result.mean_cycle_s,
         "n_cycles": len(result.cycles),
@@ -165,9 +166,13 @@ def simulate_one(choice: ScenarioChoice, config: RunConfig) -> tuple[RunResult, 
                 f"--greens expects two green times on the rings, got {len(config.fixed_greens_s)}"
             )
         result = run(scenario, config)
-        return result, row_for(choice.group, result)
+        return result, _with_tls_check(result, row_for(choice.group, result))
     result = run(scenario, config)
-    return result, net_row(result)
+    return result, _with_tls_check(result, net_row(result))
+
+
+def _with_tls_check(result: RunResult, row: dict[str, Any]) -> dict[str, Any]:
+    return row if result.tls_check is None else {**row, "tls_check": result.tls_check}
 
 
 @dataclass(frozen=True)
@@ -203,6 +208,8 @@ class SimulateOptions:
     miss_rate: float = 0.0
     latency: float = 0.0
     video: Path | None = None
+    check_tls_states: bool = False
+    tls_states: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -266,6 +273,8 @@ def simulate_from_options(
         controller_options=parse_pairs(o.controller_option, "--controller-option"),
         min_amber_s=o.min_amber,
         min_all_red_s=o.min_all_red,
+        check_tls=o.check_tls_states or o.tls_states is not None,
+        tls_states=None if o.tls_states is None else str(o.tls_states),
     )
     if on_start is not None:
         on_start(f"simulating {choice.title}, {o.controller} control, {o.sensor} sensor")

@@ -2,9 +2,12 @@
 
 :class:`NetScenario` holds the files and the period; :func:`load_sumocfg` reads a SUMO
 configuration; :meth:`NetScenario.check` turns every problem a user can make (a missing file, a
-routes file that does not parse, ``begin >= end``) into one ``ValueError`` naming the file or value,
-before anything runs. :func:`lane_demand_veh_h` counts the routes' demand per approach lane for
-Webster's fixed plan.
+routes file that does not parse, an additional file that is not one, ``begin >= end``) into one
+``ValueError`` naming the file or value, before anything runs. :func:`additional_files_args` makes
+the one ``--additional-files`` option of a run: the scenario's files (the user's, a sumocfg's) and
+ours (the program of SUMO's logic, the signal-state record) in one list — SUMO refuses the option
+twice, and its command line overrides a sumocfg's value, so that list is the whole set.
+:func:`lane_demand_veh_h` counts the routes' demand per approach lane for Webster's fixed plan.
 """
 
 from __future__ import annotations
@@ -18,10 +21,67 @@ from pathlib import Path
 
 from signalsight.control.junction import Junction
 
-__all__ = ["NetScenario", "lane_demand_veh_h", "load_sumocfg", "open_net_scenario"]
+__all__ = [
+    "ADDITIONAL_ROOTS",
+    "NetScenario",
+    "additional_files_args",
+    "check_additional_file",
+    "lane_demand_veh_h",
+    "load_sumocfg",
+    "open_net_scenario",
+]
 
 DEFAULT_BEGIN_S = 0.0
 DEFAULT_END_S = 3600.0
+#: root elements of an additional file: SUMO's own, its short form in SUMO's tools, and a routes
+#: file (vTypes and routes are often loaded as additional files)
+ADDITIONAL_ROOTS = ("additional", "add", "routes")
+_EXPECTED_ADDITIONAL = "expected a SUMO additional file, XML with root <additional>"
+
+
+def check_additional_file(path: Path) -> Path:
+    """``path`` if it is a SUMO additional file, else a one-line ``ValueError`` saying what was
+    expected and what came (a missing file, not XML, another root element)."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"additional file {path} does not exist; {_EXPECTED_ADDITIONAL}")
+    if not path.is_file():
+        raise ValueError(f"additional file {path} is not a file; {_EXPECTED_ADDITIONAL}")
+    if "," in str(path):
+        raise ValueError(
+            f"additional file {path}: SUMO separates its files with commas, so a path may not "
+            "hold one; rename the file or its folder"
+        )
+    try:
+        tag = ET.parse(path).getroot().tag.rpartition("}")[2]  # {namespace}tag -> tag
+    except ET.ParseError as exc:
+        raise ValueError(
+            f"additional file {path} is not XML ({exc}); {_EXPECTED_ADDITIONAL}"
+        ) from None
+    if tag not in ADDITIONAL_ROOTS:
+        raise ValueError(
+            f"additional file {path} has root <{tag}>; expected <additional> (or <add>, <routes>)"
+        )
+    return path
+
+
+def additional_files_args(*groups: Sequence[Path]) -> list[str]:
+    """The one ``--additional-files`` option for all ``groups`` of files, in order, each file
+    once (``[]`` for none). SUMO loads them in this order, and this value replaces a sumocfg's.
+
+    >>> additional_files_args([Path("a.xml")], [Path("b.xml"), Path("a.xml")])
+    ['--additional-files', 'a.xml,b.xml']
+    >>> additional_files_args([], [])
+    []
+    """
+    files: dict[str, None] = {}
+    for group in groups:
+        for p in group:
+            text = str(p)
+            if "," in text:
+                raise ValueError(f"additional file {text}: a path may not hold a comma for SUMO")
+            files.setdefault(text, None)
+    return ["--additional-files", ",".join(files)] if files else []
 
 
 def _parse_xml(path: Path, what: str) -> ET.Element:
@@ -40,7 +100,9 @@ class NetScenario:
     Attributes:
         net_file: the ``.net.xml``.
         route_files: route files (vehicles, trips, flows).
-        additional_files: additional files (vTypes, detectors, programs ...).
+        additional_files: additional files (vTypes, detectors, outputs, programs ...): the
+            user's, a sumocfg's, or both; the runner passes them with its own in one
+            ``--additional-files`` (:func:`additional_files_args`).
         tls_id: the traffic light to control; ``None`` when the net has exactly one.
         begin_s: simulation begin.
         end_s: simulation end.
@@ -89,7 +151,8 @@ class NetScenario:
         return self.begin_s + self.warmup_s
 
     def check(self) -> NetScenario:
-        """Raise a one-line ``ValueError`` for a missing or unparsable file; return ``self``."""
+        """Raise a one-line ``ValueError`` for a missing or unparsable file, or an additional file
+        that is not one; return ``self``."""
         root = _parse_xml(self.net_file, "network")
         if root.tag != "net":
             raise ValueError(f"network {self.net_file} is not a SUMO .net.xml (root <{root.tag}>)")
@@ -100,16 +163,20 @@ class NetScenario:
             if root.tag != "routes":
                 raise ValueError(f"routes file {path} has root <{root.tag}>, expected <routes>")
         for path in self.additional_files:
-            _parse_xml(path, "additional file")
+            check_additional_file(path)
         return self
 
     def sumo_args(self) -> list[str]:
-        """SUMO's command-line arguments for the files and the period."""
+        """SUMO's command-line arguments for the net, routes and period.
+
+        The additional files are not among them: SUMO takes ``--additional-files`` once, so the
+        runner passes :attr:`additional_files` together with its own files in one option
+        (:func:`additional_files_args`); with a sumocfg that list replaces the file's value, which
+        it holds.
+        """
         args = ["-c", str(self.sumocfg)] if self.sumocfg is not None else []
         args += ["--net-file", str(self.net_file)]
         args += ["--route-files", ",".join(str(p) for p in self.route_files)]
-        if self.additional_files:
-            args += ["--additional-files", ",".join(str(p) for p in self.additional_files)]
         args += ["--begin", f"{self.begin_s:g}", "--end", f"{self.end_s:g}"]
         return args
 
@@ -193,7 +260,8 @@ def open_net_scenario(
 ) -> NetScenario:
     """A checked :class:`NetScenario` from a sumocfg or a net with routes, the way ``simulate``
     and ``compare`` take them: ``begin`` / ``end`` override the period (default: the sumocfg's,
-    else 0 and 3600 s); ``duration`` sets ``end = begin + duration`` when ``end`` is not given.
+    else 0 and 3600 s); ``duration`` sets ``end = begin + duration`` when ``end`` is not given;
+    ``additional`` files beside a sumocfg are loaded after the sumocfg's own.
 
     Raises:
         ValueError: both or neither of sumocfg and net, routes beside a sumocfg, a net without
@@ -202,9 +270,13 @@ def open_net_scenario(
     if (sumocfg is None) == (net is None):
         raise ValueError("give either --sumocfg or --net/--routes, not both")
     if sumocfg is not None:
-        if routes or additional:
-            raise ValueError("--routes and --additional come from the sumocfg; give --net instead")
+        if routes:
+            raise ValueError("--routes come from the sumocfg; give --net instead")
         scenario = load_sumocfg(sumocfg, tls_id=tls, begin_s=begin, end_s=end, warmup_s=warmup)
+        if additional:
+            own = {p.resolve() for p in scenario.additional_files}
+            more = tuple(p for p in map(Path, additional) if p.resolve() not in own)
+            scenario = replace(scenario, additional_files=(*scenario.additional_files, *more))
     else:
         if not routes:
             raise ValueError("--net needs --routes FILE (the vehicles to simulate)")

@@ -61,6 +61,11 @@ class RunConfig:
         controller_options: the controller's own options as pairs (``max_gap_s`` ...).
         min_amber_s: a net's shortest amber (a program's shorter one is lengthened).
         min_all_red_s: a net's shortest all-red.
+        check_tls: have SUMO record the signal states it displayed (``SaveTLSStates``) and, after
+            the run, check them independently of the guard and against the guard's log
+            (:mod:`signalsight.sim.tls_check`; the outcome is :attr:`RunResult.tls_check`).
+        tls_states: where SUMO writes that record (implies ``check_tls``); ``None`` with
+            ``check_tls``: a file in the run's work folder.
     """
 
     controller: str = "fixed"
@@ -81,6 +86,8 @@ class RunConfig:
     controller_options: tuple[tuple[str, object], ...] = ()
     min_amber_s: float = 3.0
     min_all_red_s: float = 0.0
+    check_tls: bool = False
+    tls_states: str | None = None
 
     def __post_init__(self) -> None:
         spec = get_controller(self.controller)
@@ -113,7 +120,13 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class RunResult:
-    """One run: what was simulated, how the signal ran, and the metrics."""
+    """One run: what was simulated, how the signal ran, and the metrics.
+
+    ``tls_check`` (with ``RunConfig.check_tls``): the independent check of the states SUMO
+    displayed — ``n_states`` checked, ``n_problems`` and the first ``problems``,
+    ``agrees_with_guard``, ``n_disagreements`` and the first ``disagreements`` (``None``: the
+    guard kept no log), ``record`` (SUMO's file).
+    """
 
     label: str
     config: RunConfig
@@ -124,6 +137,7 @@ class RunResult:
     transitions: list[tuple[float, int, str]]
     wall_s: float
     guard_violations: int = 0
+    service_overrides: int = 0
     guard_refusals: list[dict[str, Any]] = field(default_factory=list)
     vision: dict[str, Any] | None = None
     left: int | None = None
@@ -131,6 +145,7 @@ class RunResult:
     junction: dict[str, Any] = field(default_factory=dict)
     controller_params: dict[str, Any] = field(default_factory=dict)
     period_s: tuple[float, float] = (0.0, 0.0)
+    tls_check: dict[str, Any] | None = None
 
     @property
     def counting_accuracy(self) -> float | None:
@@ -158,8 +173,10 @@ class RunResult:
             "mean_cycle_s": self.mean_cycle_s,
             "n_cycles": len(self.cycles),
             "guard_violations": self.guard_violations,
+            "service_overrides": self.service_overrides,
             "counting_accuracy": self.counting_accuracy,
             "vision": self.vision,
             "wall_s": self.wall_s,
+            "tls_check": self.tls_check,
             "config": cfg,
         }

@@ -13,10 +13,15 @@ step (0.2 s by default — the paper's camera rate of 5 frames/s):
 3. ``sequencer.step(t, decision)`` — through the guard, the only place the signal head changes;
    for SUMO's logics the guard checks every state SUMO shows and takes over on a problem;
 4. ``simulationStep()`` and metric sampling.
+
+With ``RunConfig(check_tls=True)`` SUMO also records what its traffic light displayed
+(``SaveTLSStates``); after the run :mod:`signalsight.sim.tls_check` checks that record on its own
+and against the guard's log, and :attr:`RunResult.tls_check` holds the outcome.
 """
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from collections.abc import Callable
@@ -28,12 +33,19 @@ from typing import TYPE_CHECKING, Any
 from signalsight.control.eventlog import JsonlEventLog
 from signalsight.control.state import Interval
 from signalsight.sim.metrics import RunMetrics
-from signalsight.sim.netscenario import NetScenario
+from signalsight.sim.netscenario import NetScenario, additional_files_args
 from signalsight.sim.network import TwoRingNetwork, build_two_ring_network, sumo_binary
 from signalsight.sim.run_types import SENSORS, RunConfig, RunResult
 from signalsight.sim.scenario import RingScenario
 from signalsight.sim.setup import Prepared, design_greens_s, prepare_net, prepare_ring
 from signalsight.sim.sumo import import_libsumo
+from signalsight.sim.tls_check import (
+    agree,
+    check_states,
+    read_tls_states,
+    summarize,
+    write_save_tls_states,
+)
 from signalsight.sim.trips import TripMetrics, trip_metrics
 from signalsight.sim.wiring import Wiring, junction_summary, make_controller, make_vision, open_log
 
@@ -50,6 +62,7 @@ __all__ = [
     "run_ring",
     "simulate",
     "sumo_args",
+    "tls_record_path",
 ]
 
 
@@ -97,11 +110,12 @@ def _vision_summary(
 
 
 def sumo_args(prepared: Prepared, config: RunConfig, workdir: Path, extra: list[Path]) -> list[str]:
-    """SUMO's command line for ``prepared`` (``extra``: more additional files)."""
+    """SUMO's command line for ``prepared`` (``extra``: more additional files, ours).
+
+    The scenario's additional files (the user's, a sumocfg's) and ``extra`` go in one
+    ``--additional-files``, which replaces a sumocfg's own value (it holds those files too)."""
     args = [sumo_binary("sumo"), *prepared.sumo_args]
-    files = [*prepared.additional, *extra]
-    if files:
-        args += ["--additional-files", ",".join(str(p) for p in files)]
+    args += additional_files_args(prepared.additional, extra)
     args += [
         "--step-length",
         str(config.step_s),
@@ -189,6 +203,41 @@ def run_ring(
     return run(scenario, config, network=network, workdir=workdir, on_step=on_step)
 
 
+def tls_record_path(config: RunConfig, workdir: Path) -> Path | None:
+    """Where SUMO records the displayed signal states in a run under ``config`` (``None``: no
+    check)."""
+    if config.tls_states is not None:
+        return Path(config.tls_states)
+    if config.check_tls:
+        return workdir / f"tls-states-{os.getpid()}.xml"
+    return None
+
+
+def _start(sumo: ModuleType, args: list[str]) -> None:
+    try:
+        sumo.start(args)
+    except Exception as exc:  # libsumo's TraCIException; SUMO printed its reason above
+        if isinstance(exc, (ValueError, RuntimeError, OSError)):
+            raise
+        reason = str(exc).strip() or type(exc).__name__
+        raise RuntimeError(
+            f"SUMO did not start ({reason}); its own 'Error:' line above says why"
+        ) from exc
+
+
+def _tls_check(
+    record: Path, prepared: Prepared, config: RunConfig, guard: Any, end_s: float
+) -> dict[str, Any]:
+    """The independent check of what SUMO displayed, and its agreement with the guard's log."""
+    states = read_tls_states(record, prepared.tls_id)
+    problems = check_states(
+        states, prepared.junction, prepared.rules.amber_s, prepared.rules.all_red_s
+    )
+    log = getattr(guard, "shown_log", None)
+    disagreements = None if log is None else agree(states, log, config.step_s, end_s=end_s)
+    return summarize(len(states), problems, disagreements, record=record)
+
+
 def simulate(
     prepared: Prepared,
     config: RunConfig,
@@ -200,11 +249,16 @@ def simulate(
     sumo = import_libsumo()
     events = open_log(prepared, config)
     controller, controller_params, extra = make_controller(prepared, config, events, workdir)
+    record = tls_record_path(config, workdir)
+    if record is not None:
+        record.parent.mkdir(parents=True, exist_ok=True)
+        add = workdir / f"save-tls-states-{os.getpid()}.add.xml"
+        extra = [*extra, write_save_tls_states(prepared.tls_id, record, add)]
     vision = make_vision(prepared, config)
     n_steps = round((prepared.end_s - prepared.begin_s) / config.step_s)
     end_s = prepared.begin_s + n_steps * config.step_s
     started = time.perf_counter()
-    sumo.start(sumo_args(prepared, config, workdir, extra))
+    _start(sumo, sumo_args(prepared, config, workdir, extra))
     passes_at_warmup: dict[str, int] | None = None
     try:
         w = Wiring(sumo, prepared, config, controller, vision, events)
@@ -238,6 +292,7 @@ def simulate(
     transitions = w.transitions()
     guard = w.sequencer.guard
     ring = prepared.ring
+    tls_check = None if record is None else _tls_check(record, prepared, config, guard, end_s)
     return RunResult(
         label=prepared.name if ring is None else ring.label,
         config=config,
@@ -248,6 +303,7 @@ def simulate(
         transitions=transitions,
         wall_s=wall,
         guard_violations=guard.violations,
+        service_overrides=guard.service_overrides,
         vision=None
         if vision is None
         else _vision_summary(
@@ -262,4 +318,5 @@ def simulate(
         junction=junction_summary(prepared),
         controller_params=controller_params,
         period_s=(prepared.begin_s, end_s),
+        tls_check=tls_check,
     )

@@ -173,6 +173,9 @@ class Wiring:
         self.loops: dict[str, str] = {}
         self.shown: list[tuple[float, str]] = []
         self.watched: WatchedController | None = None
+        self._phases: list[tuple[str, float, tuple[int, ...]]] | None = None
+        j = prepared.junction
+        self._stage_lanes = [j.stage_lanes(k) for k in range(j.n_stages)]
         if controller is None:  # SUMO's logic runs the lights, the guard watches
             sumo.trafficlight.setProgram(prepared.tls_id, PROGRAM_ID)
             if vision is not None and spec.sumo_logic == "actuated":
@@ -192,7 +195,8 @@ class Wiring:
                 self.events.write("count", t, counts=dict(measured.counts))
             if self.watched is not None:
                 seq = self.sequencer
-                seq.step(t, self.watched.decide(t, measured, seq.state))
+                decision = self.watched.decide(t, measured, seq.state)
+                seq.step(t, decision, self._calls(measured))
             if self.approach_errors is not None and k % self._eval_every == 0:
                 self.approach_errors.add(measured.approach, self.truth.approach(t))
             for loop_id, lane in self.loops.items():
@@ -200,6 +204,8 @@ class Wiring:
                 self.sumo.inductionloop.overrideTimeSinceDetection(
                     loop_id, gap if math.isfinite(gap) else 1e6
                 )
+        if self.watched is None:
+            self._preview_sumo(t, t + step)
         self.sumo.simulationStep()
         self.truth.observe()
         if self.ring_metrics is not None:
@@ -210,19 +216,71 @@ class Wiring:
             self.vision.feed(t + step, self.sumo)
         return measured
 
+    def _calls(self, measured: CheckedMeasurements) -> frozenset[int] | None:
+        """The stages with demand, for the guard's service bound: a vehicle in view on one of
+        their approach lanes, or a lane not seen or whose data the health check dropped. ``None``
+        (every stage) where the sensor reads no queues."""
+        if not self.views:
+            return None
+        queues = measured.queue_veh
+        return frozenset(
+            k
+            for k, lanes in enumerate(self._stage_lanes)
+            if any(lane in measured.excluded or queues.get(lane, 1) > 0 for lane in lanes)
+        )
+
+    def _program_phases(self) -> list[tuple[str, float, tuple[int, ...]]]:
+        """SUMO's program for the light: per phase its state, its shortest duration and the
+        phases it may switch to."""
+        if self._phases is None:
+            logics = self.sumo.trafficlight.getAllProgramLogics(self.prepared.tls_id)
+            logic = next(lg for lg in logics if lg.programID == PROGRAM_ID)
+            phases = list(logic.phases)
+            self._phases = [
+                (
+                    ph.state,
+                    ph.minDur if ph.minDur >= 0 else ph.duration,
+                    tuple(ph.next) if ph.next else ((k + 1) % len(phases),),
+                )
+                for k, ph in enumerate(phases)
+            ]
+        return self._phases
+
+    def _preview_sumo(self, t: float, t_next: float) -> None:
+        """Before SUMO's program may switch in the coming step, judge every state it could
+        switch to; if one is unsafe the guard takes the lights now, so it never reaches them."""
+        tls = self.prepared.tls_id
+        phases = self._program_phases()
+        phase = self.sumo.trafficlight.getPhase(tls)
+        _, min_dur, nexts = phases[phase]
+        spent = self.sumo.trafficlight.getSpentDuration(tls)
+        if spent < min_dur - 1e-6:
+            return  # it cannot leave this phase in the coming step (SUMO switches at its start)
+        guard = self.sequencer.guard
+        for q in nexts:
+            problems = guard.preview(t_next, phases[q][0])
+            if problems:
+                self._take_over(
+                    t, f"SUMO's program would show {phases[q][0]}: {problems[0].reason}"
+                )
+                return
+
+    def _take_over(self, t: float, reason: str) -> None:
+        """The guard takes the lights: clearance, then the fixed plan."""
+        self.sequencer.take_over(t, reason)
+        self.loops = {}
+        self.watched = WatchedController(
+            FixedTimeController(self.prepared.fixed_greens_s, tick_s=self.config.step_s),
+            self.sequencer.guard,
+        )
+
     def _watch_sumo(self, t: float) -> None:
         links = self.head.shown()
         if not self.shown or self.shown[-1][1] != links:
             self.shown.append((t, links))
         problems = self.sequencer.guard.observe(t, links)
-        if problems:
-            # the guard takes the lights: clearance, then the fixed plan
-            self.sequencer.take_over(t, problems[0].reason)
-            self.loops = {}
-            self.watched = WatchedController(
-                FixedTimeController(self.prepared.fixed_greens_s, tick_s=self.config.step_s),
-                self.sequencer.guard,
-            )
+        if problems:  # a state the preview did not foresee: caught one step late
+            self._take_over(t, problems[0].reason)
 
     def transitions(self) -> list[tuple[float, int, str]]:
         ours = [

@@ -265,6 +265,7 @@ def _summarise(
             "mean_waiting_time_s": _mean(got, "mean_waiting_time_s"),
             "throughput_veh_h": _mean(got, "throughput_veh_h"),
             "guard_violations": int(sum(r.get("guard_violations", 0) for r in got.values())),
+            "service_overrides": int(sum(r.get("service_overrides", 0) for r in got.values())),
             "tuned": best[(scenario, name)][1]["setting"] if (scenario, name) in best else None,
         }
     for name in controllers:
