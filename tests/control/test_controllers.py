@@ -218,3 +218,21 @@ def test_smart_demand_measures_saturation_flow_from_queued_discharge_headways():
     assert len(ctl.headways_s) >= 30
     assert_allclose(ctl.qmax_veh_h, 1440.0, rtol=0.02)
     assert WebsterController(WebsterConfig(ROADS, (30.0, 30.0))).qmax_veh_h == 1679.0
+
+
+def test_smart_demand_survives_vehicles_leaving_the_view_by_changing_lanes():
+    """More vehicles leave lane n's view than cross its stop line (they change lanes): the
+    window's demand would be negative. It counts as none, and the controller keeps planning
+    (before: it raised, and the guard ran the fixed plan)."""
+    in_view = {"n": 0}
+
+    def measure(t, state):
+        # one arrives every second for 90 s, then one leaves the view every second; none crosses
+        in_view["n"] = in_view["n"] + 1 if t <= 90 else max(in_view["n"] - 1, 0)
+        return Measurements(t, t - 1.0, counts={}, queue_veh=dict(in_view))
+
+    cfg = WebsterConfig(ROADS, (30.0, 30.0), qmax_veh_h=1800.0, demand=True)
+    ctl = WebsterController(cfg, tick_s=1.0)
+    _drive_measured(ctl, measure, 300)
+    plans = [h for h in ctl.history if h.plan is not None]
+    assert plans and all(f >= 0 for h in plans for f in h.flows_veh_h if f is not None)

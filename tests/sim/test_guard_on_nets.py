@@ -159,6 +159,7 @@ def test_queue_reading_controllers_in_sumo_serve_every_stage_with_demand_in_time
                 clock[k] = max(clock[k], t)
         prev = state
     print(
-        f"{controller}: longest wait with demand {worst:.1f} s, {result.service_overrides} overrides"
+        f"{controller}: longest wait with demand {worst:.1f} s, "
+        f"{result.service_overrides} overrides"
     )
     assert 0 < worst <= 75.0 + 1e-6

@@ -13,7 +13,7 @@ import logging
 import math
 import statistics
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 from signalsight.control.eventlog import NULL_LOG, EventLog
@@ -316,6 +316,10 @@ class WebsterController:
         window = self._windows[road].close(t_s)
         if window is None:  # the first green end of this road opens its first window
             return
+        if self.config.demand:
+            # arrivals into a lane's view cannot be negative: vehicles that left the view by
+            # changing lanes (not across the stop line) would make them so
+            window = replace(window, counts={k: max(c, 0) for k, c in window.counts.items()})
         healthy = [lane for lane in lanes if lane not in tainted]
         note = ""
         if healthy:
