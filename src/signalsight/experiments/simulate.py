@@ -46,6 +46,7 @@ NET_ROW_KEYS = (
     "mean_speed_kmh",
     "throughput_veh_h",
     "guard_violations",
+    "service_overrides",
     "wall_s",
 )
 
