@@ -244,13 +244,18 @@ class SignalGuard:
         deadlines[green.stage] = green.since_s + self._rules.max_cycle_s
         return deadlines
 
-    def _service_order(self, green: SignalState, first: int | None = None) -> list[int]:
+    def _service_order(
+        self,
+        green: SignalState,
+        first: int | None = None,
+        deadlines: dict[int, float] | None = None,
+    ) -> list[int]:
         """Every stage in the order that meets the service bounds best after ``green`` ends:
         ``first`` (if given), then earliest deadline first (the current stage with its next
         deadline; never first, as a stage cannot follow itself)."""
         r = self._rules
         stages = self._junction.stages
-        deadlines = self._deadlines(green)
+        deadlines = deadlines or self._deadlines(green)
         # a bound on a green's start is one on its end (start + minimum green + clearance):
         # sorted by that, the order is Jackson's, which keeps every bound whenever one can
         due = {k: d + r.min_green_s + stages[k].clearance_s for k, d in deadlines.items()}
@@ -267,7 +272,7 @@ class SignalGuard:
         deadlines = self._deadlines(green)
         wait = stages[green.stage].clearance_s
         latest = math.inf
-        for k in self._service_order(green, first):
+        for k in self._service_order(green, first, deadlines):
             latest = min(latest, deadlines[k] - wait)
             wait += r.min_green_s + stages[k].clearance_s
         return latest
