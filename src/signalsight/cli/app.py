@@ -8,14 +8,17 @@ The commands live one module per group beside this one (:mod:`.reproduce`, :mod:
 
 from __future__ import annotations
 
+import errno
 import logging
+import signal
 import sys
+import threading
+from typing import Any
 
 import typer
 from typer.exceptions import TyperException
 
 from signalsight import __version__
-from signalsight.cli.common import err
 
 __all__ = ["app", "main"]
 
@@ -62,6 +65,25 @@ def version() -> None:
     typer.echo(__version__)
 
 
+def _show_version(value: bool) -> None:
+    if value:
+        typer.echo(__version__)
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    show_version: bool = typer.Option(
+        False,
+        "--version",
+        callback=_show_version,
+        is_eager=True,
+        help="Print the signalsight version (from the installed package's metadata) and exit.",
+    ),
+) -> None:
+    """Traffic-camera images to traffic-signal timings."""
+
+
 def _register_commands() -> None:
     from signalsight.cli import (
         bench,
@@ -101,23 +123,71 @@ def _register_commands() -> None:
 _register_commands()
 
 
+_stopped_by: list[int] = []  # the signal that stopped the command, if one did
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    """SIGINT and SIGTERM stop the command the same way: a ``KeyboardInterrupt`` where it is,
+    which the long commands turn into kept runs (and typer into exit status 130)."""
+    _stopped_by.append(signum)
+    raise KeyboardInterrupt()
+
+
+def _interrupted() -> int:
+    """One line for a stop by Ctrl-C or SIGTERM (what was kept, how to resume); 130 / 143."""
+    from signalsight.experiments.interrupted import Interrupted
+
+    text = str(Interrupted.last) if Interrupted.last is not None else "interrupted"
+    print(f"signalsight: {text}", file=sys.stderr)
+    return 143 if signal.SIGTERM in _stopped_by else 130
+
+
+def os_error_line(exc: OSError) -> str:
+    """An OS error as one line with the fix: a full disk, a directory that cannot be written."""
+    where = f" {exc.filename}" if exc.filename else ""
+    if exc.errno == errno.ENOSPC:
+        return (
+            f"no space left on the device while writing{where}: free some space, or send "
+            "the output (--out) to another disk, and run the command again"
+        )
+    if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return (
+            f"cannot write{where} ({exc.strerror}): name a directory you can write "
+            "(e.g. --out ~/signalsight-results)"
+        )
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: run the app, turn expected errors into one line and exit status 2."""
+    """Entry point: run the app, turn expected errors into one line and exit status 2; Ctrl-C
+    and SIGTERM into one line and 130 / 143."""
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, _on_signal)
+    _stopped_by.clear()
     try:
         rc = app(args=argv, standalone_mode=False)
-    except typer.Abort:
-        err.print("aborted")
-        return 130
+    except (typer.Abort, KeyboardInterrupt):
+        return _interrupted()
     except TyperException as exc:  # usage errors: typer prints them with the usage line
         show = getattr(exc, "show", None)
         if show is not None:
             show()
         return int(getattr(exc, "exit_code", 2) or 2)
-    except (ValueError, RuntimeError, OSError) as exc:
+    except OSError as exc:
+        print(f"signalsight: error: {os_error_line(exc)}", file=sys.stderr)
+        return 2
+    except (ValueError, RuntimeError) as exc:
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"signalsight: error: {message}", file=sys.stderr)
         return 2
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+    if rc == 130 and _stopped_by:  # typer turns an interrupt into exit status 130
+        return _interrupted()
     return int(rc) if isinstance(rc, int) else 0
 
 

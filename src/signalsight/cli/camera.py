@@ -21,7 +21,7 @@ Points = Annotated[
         help="The marks: a TOML file of 'points' tables (px: u, v in the frame; m: x, y on the "
         "road, metres), optionally a 'camera' table (name) and 'lanes' tables (name, centre_px or "
         "centre_m in driving order ending on the stop line, width_m); or a CSV with columns "
-        "u_px, v_px, x_m, y_m. Format: docs/cameras.md.",
+        "u_px, v_px, x_m, y_m. Format: docs/calibration.md.",
     ),
 ]
 Out = Annotated[Path, typer.Option("--out", help="The calibration to write (camera.toml).")]

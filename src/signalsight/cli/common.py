@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import fields
@@ -22,7 +23,16 @@ from rich.progress import (
     TimeElapsedColumn,
 )
 
-__all__ = ["Bars", "err", "picked", "print_json", "spinner", "wide_console"]
+__all__ = [
+    "Bars",
+    "RunProgress",
+    "err",
+    "format_s",
+    "picked",
+    "print_json",
+    "spinner",
+    "wide_console",
+]
 
 err = Console(stderr=True)
 T = TypeVar("T")
@@ -65,6 +75,137 @@ class Bars:
     def __exit__(self, *exc: object) -> None:
         if self._tasks:
             self.progress.stop()
+
+
+def format_s(seconds: float) -> str:
+    """``73`` -> ``1:13``, ``3725`` -> ``1:02:05`` (a wall time or an ETA)."""
+    s = max(round(seconds), 0)
+    h, rest = divmod(s, 3600)
+    m, sec = divmod(rest, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
+
+
+class RunProgress:
+    """Progress over runs that everyone sees: ``reproduce``, ``compare`` and ``evaluate``.
+
+    * On a terminal: a bar per phase with the runs done, the runs left and an ETA.
+    * Otherwise (a pipe, a log file, CI, ``nohup``): one line per finished run on stderr, with the
+      run, its wall time, the runs left and the ETA.
+    * ``quiet``: nothing.
+
+    The ETA weighs the runs: ``weight`` says what a run costs compared with the others (a
+    vision run costs a hundred truth runs), so it does not read the first fast runs as the pace.
+    ``min_interval_s`` keeps the lines of a fine-grained count (frames) to one per interval.
+
+    >>> p = RunProgress("reproduce", terminal=False)
+    >>> p.start("runs", total=2, total_weight=2.0)
+    >>> p.finished("runs", "0.100 fixed", wall_s=1.5)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        command: str,
+        *,
+        quiet: bool = False,
+        terminal: bool | None = None,
+        min_interval_s: float = 0.0,
+        console: Console | None = None,
+    ) -> None:
+        self.command = command
+        self.quiet = quiet
+        self.console = console or err
+        self.terminal = self.console.is_terminal if terminal is None else terminal
+        self.min_interval_s = float(min_interval_s)
+        self._phases: dict[str, dict[str, Any]] = {}
+        self._bars: Bars | None = None
+        if self.terminal and not quiet:
+            self._bars = Bars(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[left]}"),
+                TimeElapsedColumn(),
+                TextColumn("{task.fields[eta]}"),
+            )
+
+    def start(self, phase: str, *, total: int, total_weight: float | None = None) -> None:
+        """A phase of ``total`` runs begins (again: its count is kept)."""
+        state = self._phases.setdefault(
+            phase,
+            {"done": 0, "weight_done": 0.0, "started": time.monotonic(), "last_line": -1e9},
+        )
+        state["total"] = int(total)
+        state["total_weight"] = float(total if total_weight is None else total_weight)
+        self._show(phase, None, None)
+
+    def finished(
+        self,
+        phase: str,
+        what: str,
+        *,
+        wall_s: float | None = None,
+        weight: float = 1.0,
+        done: int | None = None,
+    ) -> None:
+        """One run of ``phase`` finished (``done``: the count, where the caller keeps it)."""
+        state = self._phases[phase]
+        state["done"] = state["done"] + 1 if done is None else int(done)
+        state["weight_done"] += float(weight)
+        self._show(phase, what, wall_s)
+
+    def eta_s(self, phase: str) -> float | None:
+        """Seconds left in ``phase`` at the pace so far (``None`` before the first run)."""
+        s = self._phases[phase]
+        if s["weight_done"] <= 0 or s["done"] <= 0:
+            return None
+        elapsed = time.monotonic() - s["started"]
+        left = max(s["total_weight"] - s["weight_done"], 0.0)
+        if s["done"] >= s["total"]:
+            return 0.0
+        return elapsed * left / s["weight_done"]
+
+    def _show(self, phase: str, what: str | None, wall_s: float | None) -> None:
+        if self.quiet:
+            return
+        s = self._phases[phase]
+        left = max(s["total"] - s["done"], 0)
+        eta = self.eta_s(phase)
+        eta_text = "ETA --:--" if eta is None else f"ETA {format_s(eta)}"
+        if self._bars is not None:
+            desc = f"{self.command} {phase}" + (f": {what}" if what else "")
+            self._bars.update(
+                phase,
+                description=desc,
+                completed=s["done"],
+                total=s["total"] or None,
+                left=f"{left} left",
+                eta=eta_text,
+            )
+            return
+        if what is None:
+            return
+        now = time.monotonic()
+        if s["done"] < s["total"] and now - s["last_line"] < self.min_interval_s:
+            return
+        s["last_line"] = now
+        took = "" if wall_s is None else f" in {wall_s:.1f} s"
+        elapsed = format_s(now - s["started"])
+        print(
+            f"{self.command}: {phase} {s['done']}/{s['total']} done, {left} left: {what}{took}; "
+            f"elapsed {elapsed}, {eta_text}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def close(self) -> None:
+        if self._bars is not None:
+            self._bars.__exit__()
+
+    def __enter__(self) -> RunProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 @contextmanager

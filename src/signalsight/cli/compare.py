@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from signalsight.cli import options as opt
-from signalsight.cli.common import Bars, err, picked, print_json, wide_console
+from signalsight.cli.common import RunProgress, err, picked, print_json, wide_console
 from signalsight.experiments.compare.tuning import TUNED
 
 __all__ = ["compare_command"]
@@ -98,6 +98,7 @@ def compare_command(
     out: Out = None,
     vision_option: VisionOption = None,
     controller_option: ControllerOption = None,
+    quiet: opt.Quiet = False,
     as_json: opt.Json = False,
 ) -> None:
     """Every controller on every scenario over many seeds: tuned baselines, bootstrap CIs,
@@ -110,12 +111,18 @@ def compare_command(
     from signalsight.provenance import provenance
 
     options = picked(CompareOptions, locals())
-    with Bars() as bars:
+    with RunProgress("compare", quiet=quiet) as shown:
 
         def progress(label: str, done: int, total: int, task: Any) -> None:
-            what = f"{label} {task.describe()}"
-            bars.update(label, completed=done, total=total, description=what)
+            if label not in seen:
+                shown.start(label, total=total)
+            # runs read back from --out's store come in one report: no part of the pace
+            ran = done == seen.get(label, 0) + 1
+            seen[label] = done
+            what = task.describe() if ran else f"{done} kept from an earlier run"
+            shown.finished(label, what, done=done, weight=1.0 if ran else 0.0)
 
+        seen: dict[str, int] = {}
         result, written = compare_from_options(options, progress=progress)
     for f in result.failures:
         err.print(f"failed: {f.scenario} / {f.controller} / seed {f.seed} ({f.phase}): {f.error}")

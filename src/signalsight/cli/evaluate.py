@@ -8,11 +8,10 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from signalsight.cli import options as opt
-from signalsight.cli.common import Bars, err, picked, print_json, wide_console
+from signalsight.cli.common import RunProgress, err, picked, print_json, wide_console
 from signalsight.experiments.detection import EVAL_CONDITION_CHOICES, EVAL_CONDITIONS
 
 __all__ = ["evaluate_approach_command", "evaluate_count_command", "evaluate_detect_command"]
@@ -88,6 +87,7 @@ def evaluate_detect_command(
     settings: Settings = None,
     dataset: Dataset = None,
     scenes: Scenes = None,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Precision, recall and AP50 of a detector per condition on unseen rendered SUMO scenes,
     or per scene and height band on a labelled dataset of real frames (--dataset).
@@ -103,13 +103,18 @@ def evaluate_detect_command(
     from signalsight.experiments.detection import DetectEvalOptions, evaluate_detect_from_options
 
     options = picked(DetectEvalOptions, locals())
-    with Bars() as bars:
-        result, path = evaluate_detect_from_options(
-            options,
-            progress=lambda done, total: bars.update(
-                description=f"evaluating {backend}", completed=done, total=total
-            ),
-        )
+    unit = "images" if dataset is not None else "frames"
+    with RunProgress(f"evaluate detect {backend}", quiet=quiet, min_interval_s=10) as shown:
+
+        def progress(done: int, total: int) -> None:
+            if done == 0 or unit not in started:
+                started.add(unit)
+                shown.start(unit, total=total)
+            if done:
+                shown.finished(unit, f"{done} {unit} scored", done=done)
+
+        started: set[str] = set()
+        result, path = evaluate_detect_from_options(options, progress=progress)
     if path is not None:
         err.print(f"wrote {path}")
     if as_json:
@@ -216,6 +221,7 @@ def evaluate_approach_command(
         ),
     ] = "exact",
     jobs: opt.Jobs = 0,
+    quiet: opt.Quiet = False,
     as_json: opt.Json = False,
 ) -> None:
     """How well the cameras see each approach: MAE of the queue (vehicles, metres), of the
@@ -225,10 +231,11 @@ def evaluate_approach_command(
     """
     import sys
 
+    from signalsight.cli.reproduce import JobsShown
     from signalsight.experiments.approach import approach_from_options
     from signalsight.provenance import provenance
 
-    with Bars() as bars:
+    with RunProgress("evaluate approach", quiet=quiet) as shown:
         run = approach_from_options(
             groups,
             conditions,
@@ -239,9 +246,7 @@ def evaluate_approach_command(
             latency=latency,
             geometry=geometry,
             jobs=jobs,
-            progress=lambda done, total, job: bars.update(
-                description="simulating", completed=done, total=total or None
-            ),
+            progress=JobsShown(shown),
         )
     if as_json:
         print_json({"rows": run.rows, "provenance": provenance(sys.argv), "seeds": list(run.seeds)})
@@ -307,6 +312,7 @@ def evaluate_count_command(
     seeds: opt.Seeds = "0",
     warmup: Annotated[float, typer.Option("--warmup", help="SUMO seconds before filming.")] = 30.0,
     out: Annotated[Path | None, typer.Option("--out", help="Also write the JSON here.")] = None,
+    quiet: opt.Quiet = False,
     as_json: opt.Json = False,
 ) -> None:
     """Tracking (HOTA, MOTA, IDF1, id switches) and counting accuracy on rendered SUMO runs.
@@ -315,8 +321,15 @@ def evaluate_count_command(
     """
     from signalsight.experiments.counting import evaluate_count_from_options
 
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), TimeElapsedColumn())
-    with Bars(*columns, transient=as_json) as bars:
+    with RunProgress("evaluate count", quiet=quiet, min_interval_s=10) as shown:
+        shown.start("percent", total=100)
+        last = [0]
+
+        def progress(what: str, fraction: float) -> None:
+            percent = round(100 * min(max(fraction, 0.0), 1.0))
+            weight, last[0] = percent - last[0], percent
+            shown.finished("percent", what, done=percent, weight=float(weight))
+
         report = evaluate_count_from_options(
             fps=fps,
             conditions=conditions,
@@ -327,9 +340,8 @@ def evaluate_count_command(
             seeds=seeds,
             warmup=warmup,
             out=out,
-            progress=lambda what, f: bars.update(description=what, completed=f, total=1.0),
+            progress=progress,
         )
-        bars.update(description="evaluated", completed=1.0)
     if as_json:
         print_json(report.to_dict())
         return

@@ -100,6 +100,15 @@ QMAX_HELP = (
 )
 
 Json = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON only.")]
+Quiet = Annotated[
+    bool,
+    typer.Option(
+        "--quiet",
+        "-q",
+        help="No progress. Without it: a bar with the runs done, the runs left and an ETA on a "
+        "terminal; one line per finished run on stderr otherwise (a pipe, a log file, CI).",
+    ),
+]
 Seed = Annotated[
     int, typer.Option("--seed", help="Seed of SUMO and of every random choice of the run.")
 ]

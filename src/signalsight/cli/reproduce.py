@@ -4,15 +4,46 @@
 # no `from __future__ import annotations`: typer reads the option annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
 from signalsight.cli import options as opt
-from signalsight.cli.common import Bars, err, picked, print_json, wide_console
+from signalsight.cli.common import RunProgress, err, picked, print_json, wide_console
+from signalsight.experiments.reproduce import Job, job_weight
 from signalsight.experiments.reproduce_run import ReproduceRun
+from signalsight.sim.runner import RunResult
 
-__all__ = ["reproduce"]
+__all__ = ["JobsShown", "job_label", "reproduce"]
+
+
+def job_label(job: Job) -> str:
+    """``80/20 smart (vision)``, ``0.100 fixed``: a run as the progress names it."""
+    c = job.config
+    what = "fixed" if c.controller == "fixed" else f"{c.controller} ({c.sensor})"
+    return f"{job.scenario.label} {what}"
+
+
+class JobsShown:
+    """The reproduction's runs on a :class:`RunProgress` (weighted ETA, kept runs named)."""
+
+    def __init__(self, shown: RunProgress, phase: str = "runs") -> None:
+        self.shown = shown
+        self.phase = phase
+
+    def start(self, total: int, total_weight: float) -> None:
+        self.shown.start(self.phase, total=total, total_weight=total_weight)
+
+    def finished(self, job: Job, result: RunResult, done: int, *, cached: bool) -> None:
+        label = job_label(job) + (" (kept from an earlier run)" if cached else "")
+        self.shown.finished(
+            self.phase,
+            label,
+            wall_s=None if cached else result.wall_s,
+            weight=0.0 if cached else job_weight(job),
+            done=done,
+        )
+
 
 Experiment = Annotated[
     list[int] | None, typer.Option("--experiment", help="Only experiment 1 or 2 (repeatable).")
@@ -54,6 +85,7 @@ def reproduce(
     controllers: Controllers = "",
     drivers: opt.Drivers = "paper",
     ours: Ours = "lookahead",
+    quiet: opt.Quiet = False,
     as_json: opt.Json = False,
 ) -> None:
     """Run the paper's experiments 1 and 2 (7 groups x fixed / smart) and print Tables V-VIII.
@@ -64,22 +96,16 @@ def reproduce(
     smart | ours and the vision runs' counting accuracy. The vision runs take minutes;
     --sensor truth takes seconds.
 
+    With --out DIR each finished run is kept in DIR/runs/: stopped with Ctrl-C or SIGTERM, the
+    command exits non-zero, and the same command run again resumes where it stopped.
+
     Example: signalsight reproduce --out results/
     """
     from signalsight.experiments.reproduce_run import ReproduceOptions, reproduce_from_options
 
     options = picked(ReproduceOptions, locals())
-    with Bars() as bars:
-
-        def on_done(done: int, total: int, job: Any) -> None:
-            what = "simulating" if job is None else f"simulated {job.scenario.label} "
-            if job is not None:
-                c = job.config
-                what += "fixed" if c.controller == "fixed" else f"{c.controller} ({c.sensor})"
-            bars.update(completed=done, total=total or None, description=what)
-
-        run = reproduce_from_options(options, progress=on_done)
-        bars.update(description="simulated")
+    with RunProgress("reproduce", quiet=quiet) as shown:
+        run = reproduce_from_options(options, progress=JobsShown(shown))
     for path in run.written:
         err.print(f"wrote {path}")
     if as_json:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from signalsight.experiments.paper import find_group
-from signalsight.experiments.reproduce import Job, run_jobs
+from signalsight.experiments.reproduce import Job, Progress, run_jobs
 from signalsight.sim.network import build_two_ring_network
 from signalsight.sim.run_types import RunConfig
 from signalsight.sim.scenario import RingScenario
@@ -59,7 +59,7 @@ def evaluate_approach(
     controller: str = "lookahead",
     vision: VisionConfig | None = None,
     workers: int = 0,
-    progress: Callable[[int, int, Job], None] | None = None,
+    progress: Progress | Callable[[int, int, Job], None] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per condition: the pooled errors and the counting accuracy of its runs."""
     base = vision or VisionConfig()
@@ -118,10 +118,10 @@ def approach_from_options(
     latency: float = 0.0,
     geometry: str = "exact",
     jobs: int = 0,
-    progress: Callable[[int, int, Job | None], None] | None = None,
+    progress: Progress | None = None,
 ) -> ApproachRun:
-    """The ``evaluate approach`` options (comma lists, a seed list) checked and run;
-    ``progress(done, total, job)`` after each run and ``(0, 0, None)`` before the first.
+    """The ``evaluate approach`` options (comma lists, a seed list) checked and run; the runs
+    reported to ``progress`` (see :func:`~signalsight.experiments.reproduce.run_jobs`).
 
     Raises:
         ValueError: an unknown group or condition, a controller that reads no approach view.
@@ -146,8 +146,6 @@ def approach_from_options(
         )
     vision = VisionConfig(miss_rate=miss_rate, latency_s=latency, geometry=geometry)
     seed_list = parse_seeds(seeds)
-    if progress is not None:
-        progress(0, 0, None)
     rows = evaluate_approach(
         names,
         conds,

@@ -7,14 +7,18 @@ process). Results do not depend on the pool: a run is fully determined by its sc
 
 from __future__ import annotations
 
+import hashlib
 import os
+import pickle
+import signal
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
+from signalsight.experiments.interrupted import Interrupted
 from signalsight.experiments.paper import PaperGroup, paper_groups
 from signalsight.provenance import provenance
 from signalsight.sim.metrics import RunMetrics
@@ -23,8 +27,12 @@ from signalsight.sim.runner import RunConfig, RunResult, run_ring
 from signalsight.sim.scenario import RingScenario
 
 __all__ = [
+    "Interrupted",
     "Job",
+    "Progress",
     "Reproduction",
+    "RunCache",
+    "job_weight",
     "reproduce",
     "row_for",
     "run_jobs",
@@ -60,35 +68,164 @@ def _run_job(args: tuple[Job, TwoRingNetwork]) -> tuple[Job, RunResult]:
     return job, run_ring(job.scenario, network, job.config)
 
 
+VISION_WEIGHT = 40.0  # a vision run costs about forty truth runs of the same length (measured)
+
+
+def job_weight(job: Job) -> float:
+    """What a run costs beside the others (simulated seconds, vision runs weighted), for the
+    longest-first order and the ETA."""
+    w = float(job.config.duration_s)
+    return w * VISION_WEIGHT if job.config.sensor == "vision" else w
+
+
+class Progress(Protocol):
+    """What :func:`run_jobs` reports to: the number of runs at the start, each run as it ends."""
+
+    def start(self, total: int, total_weight: float) -> None: ...
+
+    def finished(self, job: Job, result: RunResult, done: int, *, cached: bool) -> None: ...
+
+
+class RunCache:
+    """Finished runs kept on disk (``DIR/runs/``), so that an interrupted reproduction resumes.
+
+    A run is stored under a digest of everything that makes it (its scenario, its whole config,
+    the signalsight version), written to a temporary file and renamed, so that a kill leaves no
+    half file. A file that cannot be read back is run again.
+    """
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = Path(directory)
+
+    @staticmethod
+    def _digest(job: Job) -> str:
+        from signalsight import __version__
+
+        text = f"{__version__}|{job.scenario!r}|{job.config!r}"
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
+
+    def path(self, job: Job) -> Path:
+        return self.directory / f"{self._digest(job)}.pkl"
+
+    def get(self, job: Job) -> RunResult | None:
+        path = self.path(job)
+        if not path.is_file():
+            return None
+        try:
+            with path.open("rb") as fh:
+                stored_job, result = pickle.load(fh)
+        except Exception:  # a file from another version, or damaged: run it again
+            return None
+        if stored_job != job or not isinstance(result, RunResult):
+            return None
+        return result
+
+    def put(self, job: Job, result: RunResult) -> None:
+        self.directory.mkdir(parents=True, exist_ok=True)
+        path = self.path(job)
+        tmp = path.with_suffix(".tmp")
+        with tmp.open("wb") as fh:
+            pickle.dump((job, result), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+
+    def __len__(self) -> int:
+        return len(list(self.directory.glob("*.pkl"))) if self.directory.is_dir() else 0
+
+
 def run_jobs(
     jobs: Sequence[Job],
     network: TwoRingNetwork,
     *,
     workers: int = 0,
-    progress: Callable[[int, int, Job], None] | None = None,
+    progress: Progress | Callable[[int, int, Job], None] | None = None,
+    cache: RunCache | None = None,
 ) -> dict[tuple[Any, ...], RunResult]:
     """Run ``jobs`` (serially when ``workers`` is 1, else in a pool of ``workers`` processes;
-    0 means one per CPU core). Returns results keyed by :attr:`Job.key`."""
-    unique = list({j.key: j for j in jobs}.values())
-    n_workers = workers or min(len(unique), os.cpu_count() or 1)
+    0 means one per CPU core), the costliest first. Returns results keyed by :attr:`Job.key`.
+
+    With a ``cache``, runs already in it are read back, and each run is stored as it finishes.
+    Ctrl-C or SIGTERM (as ``KeyboardInterrupt``) stops the workers and raises
+    :class:`Interrupted`; the runs finished by then stay in the cache.
+
+    ``progress``: a :class:`Progress`, or a plain ``progress(done, total, job)`` callable.
+    """
+    unique = sorted({j.key: j for j in jobs}.values(), key=job_weight, reverse=True)
+    report = _as_progress(progress)
     results: dict[tuple[Any, ...], RunResult] = {}
+    if report is not None:
+        report.start(len(unique), sum(job_weight(j) for j in unique))
     done = 0
-    if n_workers <= 1:
-        for job in unique:
-            results[job.key] = run_ring(job.scenario, network, job.config)
-            done += 1
-            if progress:
-                progress(done, len(unique), job)
-        return results
-    with ProcessPoolExecutor(max_workers=n_workers) as pool:
-        futures = [pool.submit(_run_job, (job, network)) for job in unique]
+
+    def finish(job: Job, result: RunResult, *, cached: bool) -> None:
+        nonlocal done
+        results[job.key] = result
+        done += 1
+        if cache is not None and not cached:
+            cache.put(job, result)
+        if report is not None:
+            report.finished(job, result, done, cached=cached)
+
+    pending = []
+    for job in unique:
+        stored = cache.get(job) if cache is not None else None
+        if stored is not None:
+            finish(job, stored, cached=True)
+        else:
+            pending.append(job)
+    n_workers = workers or min(len(pending), os.cpu_count() or 1)
+    try:
+        if n_workers <= 1:
+            for job in pending:
+                finish(job, run_ring(job.scenario, network, job.config), cached=False)
+            return results
+        _run_pool(pending, network, n_workers, finish)
+    except KeyboardInterrupt:
+        raise Interrupted(done, len(unique), None if cache is None else cache.directory) from None
+    return results
+
+
+def _run_pool(
+    pending: Sequence[Job],
+    network: TwoRingNetwork,
+    n_workers: int,
+    finish: Callable[..., None],
+) -> None:
+    """The runs in a process pool; on an interrupt the workers are stopped at once (their runs
+    are lost, the finished ones are not)."""
+    pool = ProcessPoolExecutor(max_workers=n_workers, initializer=_worker_init)
+    try:
+        futures = [pool.submit(_run_job, (job, network)) for job in pending]
         for fut in as_completed(futures):
             job, result = fut.result()
-            results[job.key] = result
-            done += 1
-            if progress:
-                progress(done, len(unique), job)
-    return results
+            finish(job, result, cached=False)
+    except BaseException:
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
+def _worker_init() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them (no traceback from each)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _as_progress(progress: Progress | Callable[[int, int, Job], None] | None) -> Progress | None:
+    if progress is None or hasattr(progress, "finished"):
+        return progress  # type: ignore[return-value]
+    callback = progress
+
+    class _Callback:
+        total = 0
+
+        def start(self, total: int, total_weight: float) -> None:
+            self.total = total
+
+        def finished(self, job: Job, result: RunResult, done: int, *, cached: bool) -> None:
+            callback(done, self.total, job)
+
+    return _Callback()
 
 
 def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:
@@ -166,10 +303,11 @@ def reproduce(
     experiments: Sequence[int] = (1, 2),
     workers: int = 0,
     network: TwoRingNetwork | None = None,
-    progress: Callable[[int, int, Job], None] | None = None,
+    progress: Progress | Callable[[int, int, Job], None] | None = None,
     sensors: Sequence[str] = ("truth",),
     controllers: Sequence[str] = (),
     ours: str | None = None,
+    cache: RunCache | None = None,
 ) -> Reproduction:
     """Run the paper's groups under fixed-time control and under smart control with each of
     ``sensors`` (``truth``, ``vision``); rows in the paper's table order (fixed, then smart by
@@ -198,9 +336,10 @@ def reproduce(
                 continue
             cfg = replace(base, controller=name, sensor="truth", fixed_greens_s=g.fixed_greens_s)
             plan.append((g, Job(scenario, cfg)))
-    # the long runs first, so that the pool's last minutes are not one vision run alone
-    ordered = sorted((job for _, job in plan), key=lambda j: j.config.sensor != "vision")
-    results = run_jobs(ordered, net, workers=workers, progress=progress)
+    # run_jobs takes the long runs first, so that the pool's last minutes are not one vision run
+    results = run_jobs(
+        [job for _, job in plan], net, workers=workers, progress=progress, cache=cache
+    )
     rows = [row_for(g, results[job.key]) for g, job in plan]
     for (_, job), row in zip(plan[:n_paper], rows, strict=False):
         if ours and job.config.controller == ours:

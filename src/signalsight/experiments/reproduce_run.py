@@ -4,15 +4,25 @@ costs summed."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import errno
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from signalsight.experiments.reproduce import Job, Reproduction
+from signalsight.experiments.reproduce import Progress, Reproduction, RunCache
 from signalsight.sim.run_types import SENSORS
 
-__all__ = ["ReproduceOptions", "ReproduceRun", "reproduce_from_options", "vision_cost_line"]
+__all__ = [
+    "MIN_FREE_MB",
+    "ReproduceOptions",
+    "ReproduceRun",
+    "check_out_dir",
+    "reproduce_from_options",
+    "vision_cost_line",
+]
+
+MIN_FREE_MB = 50  # results, figures and the kept runs of a reproduction take a few MB
 
 SENSOR_CHOICES = ("both", "truth", "vision")
 
@@ -47,13 +57,11 @@ class ReproduceRun:
     written: list[Path]
 
 
-def reproduce_from_options(
-    o: ReproduceOptions, progress: Callable[[int, int, Job | None], None] | None = None
-) -> ReproduceRun:
+def reproduce_from_options(o: ReproduceOptions, progress: Progress | None = None) -> ReproduceRun:
     """Check the options, run the paper's experiments, write ``--out`` and ``--video``.
 
-    ``progress(done, total, job)`` after each run, and ``(0, 0, None)`` once the options are
-    checked and the runs start.
+    With ``--out DIR`` every finished run is kept in ``DIR/runs/``: the same command run again
+    (after an interrupt, say) reads them back instead of running them.
 
     Raises:
         ValueError: a bad option (the message names it).
@@ -87,8 +95,12 @@ def reproduce_from_options(
         video_dir=None if o.video is None else str(o.video),
         drivers=o.drivers,
     )
-    if progress is not None:
-        progress(0, 0, None)
+    cache = None
+    if o.out is not None:
+        check_out_dir(o.out, "--out")
+        cache = RunCache(o.out / "runs")
+    if o.video is not None:
+        check_out_dir(o.video, "--video")
     rep = reproduce(
         base=base,
         experiments=experiments,
@@ -97,11 +109,45 @@ def reproduce_from_options(
         sensors=SENSORS if o.sensor == "both" else (o.sensor,),
         controllers=extra,
         ours=ours,
+        cache=cache,
     )
     written = [] if o.out is None else write_outputs(rep, o.out)
     if o.video is not None:
         written.extend(write_timelines(rep, o.video))
     return ReproduceRun(rep, extra, written)
+
+
+def check_out_dir(path: Path, option: str, *, min_free_mb: float = MIN_FREE_MB) -> None:
+    """Make ``path`` and prove it writable with room to spare, before any run starts.
+
+    Raises:
+        ValueError: one line naming the option, what went wrong and the fix.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{option} {path} is a file, expected a directory: name a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".signalsight-write-test"
+        probe.write_bytes(b"ok")
+        probe.unlink()
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        if exc.errno == errno.ENOSPC:
+            raise ValueError(
+                f"{option} {path}: no space left on the device: free some space or name "
+                "a directory on another disk"
+            ) from None
+        raise ValueError(
+            f"{option} {path} is not writable ({why}): name a directory you can write, "
+            f"e.g. {option} ~/signalsight-results"
+        ) from None
+    free_mb = shutil.disk_usage(path).free / 1e6
+    if free_mb < min_free_mb:
+        raise ValueError(
+            f"{option} {path}: only {free_mb:.0f} MB free on its disk, expected at least "
+            f"{min_free_mb:.0f} MB: free some space or name a directory on another disk"
+        )
 
 
 def vision_cost_line(rows: list[dict[str, Any]]) -> str | None:

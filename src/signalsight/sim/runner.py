@@ -87,7 +87,11 @@ def _cycles(transitions: list[tuple[float, int, str]], end_s: float) -> list[dic
 
 
 def _vision_summary(
-    vision: VisionLoop, true: dict[str, int], wall_s: float, approach: dict[str, Any] | None
+    vision: VisionLoop,
+    true: dict[str, int],
+    wall_s: float,
+    approach: dict[str, Any] | None,
+    sumo_s: float = 0.0,
 ) -> dict[str, Any]:
     """Counts, counting accuracy (against the truth the controller did not use), the errors of
     the approach view (where a controller read it) and timings."""
@@ -96,8 +100,9 @@ def _vision_summary(
     counted = vision.sensor.totals
     overall, per_lane = counting_accuracy(counted, true)
     timings = vision.timings()
-    busy = timings["render_s"] + timings["detect_s"] + timings["track_count_s"]
-    timings["sumo_control_s"] = round(max(wall_s - busy, 0.0), 3)
+    busy = sum(timings[k] for k in ("render_s", "detect_s", "track_s", "count_s"))
+    timings["sumo_s"] = round(sumo_s, 3)
+    timings["control_s"] = round(max(wall_s - busy - sumo_s, 0.0), 3)
     return {
         "config": asdict(vision.config),
         "counted": counted,
@@ -311,6 +316,7 @@ def simulate(
             totals,
             wall,
             None if w.approach_errors is None else w.approach_errors.summary(),
+            w.sumo_s,
         ),
         guard_refusals=[r.to_dict() for r in guard.refusals + guard.faults],
         left=None if ring is None else ring.left,

@@ -61,7 +61,8 @@ class VisionLoop:
             "frames": t.frames,
             "render_s": round(self.feed.render_s, 3),
             "detect_s": round(t.detect_s, 3),
-            "track_count_s": round(t.track_count_s, 3),
+            "track_s": round(t.track_s, 3),
+            "count_s": round(t.count_s, 3),
         }
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import asdict
 from pathlib import Path
 from types import ModuleType
@@ -149,6 +150,7 @@ class Wiring:
         spec = get_controller(config.controller)
         queues = spec.needs_queues if queues is None else queues
         self.sumo, self.prepared, self.config, self.events = sumo, prepared, config, events
+        self.sumo_s = 0.0  # wall seconds in SUMO's own steps (the run's time breakdown)
         self.head = SumoSignalHead(sumo, prepared.tls_id)
         self.sequencer = SignalSequencer(
             self.head,
@@ -206,7 +208,9 @@ class Wiring:
                 )
         if self.watched is None:
             self._preview_sumo(t, t + step)
+        stepped = time.perf_counter()
         self.sumo.simulationStep()
+        self.sumo_s += time.perf_counter() - stepped
         self.truth.observe()
         if self.ring_metrics is not None:
             self.ring_metrics.sample()

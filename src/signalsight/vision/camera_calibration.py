@@ -423,7 +423,7 @@ def clicked_calibration(
     by a seeded N(0, ``noise_px``) and rounded to a whole pixel, and marking ``lanes`` in road
     metres. Four points fix the road homography exactly, so click errors go straight into it and
     grow beyond the clicked points; at 640x360, 0.5 px (a careful click, zoomed in) keeps the
-    ruler's scale within about 7 % to 60 m, 1 px within about 15 % (docs/cameras.md).
+    ruler's scale within about 7 % to 60 m, 1 px within about 15 % (docs/calibration.md).
 
     Used to measure what a real camera's calibration costs against the exact model, and by
     ``signalsight render --camera all`` to write a calibration beside each video.

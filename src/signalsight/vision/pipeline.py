@@ -15,6 +15,7 @@ change it.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -89,6 +90,7 @@ class CameraPipeline:
         self.name = name
         self.observers = tuple(observers)
         self._t_prev: float | None = None
+        self.track_s = 0.0  # wall seconds in the tracker (the run's time breakdown)
 
     @property
     def totals(self) -> dict[str, int]:
@@ -107,7 +109,9 @@ class CameraPipeline:
         """Track and count detections already computed for this camera's frame."""
         self._check_time(t_s)
         self._t_prev = t_s
+        started = time.perf_counter()
         tracked = self.tracker.update(detections, frame=frame, t_s=t_s)
+        self.track_s += time.perf_counter() - started
         crossings: list[Crossing] = []
         for counter in self.counters:
             crossings.extend(counter.update(tracked, t_s))

@@ -164,7 +164,8 @@ class VisionTimings:
 
     frames: int = 0
     detect_s: float = 0.0
-    track_count_s: float = 0.0
+    track_s: float = 0.0
+    count_s: float = 0.0  # the counters, the zones, the approach view: all but detect and track
 
 
 FrameObserver = Callable[[CameraFrames, Mapping[str, "FrameResult"]], None]
@@ -327,14 +328,15 @@ class VisionSensor:
 
     def _process(self, frames: CameraFrames) -> None:
         started = time.perf_counter()
-        detect_before = self._detect_s()
+        detect_before, track_before = self._detect_s(), self._track_s()
         results = self.pipeline.process(
             dict(zip(frames.names, frames.images, strict=True)), frames.t_s
         )
         detect = self._detect_s() - detect_before
+        track = self._track_s() - track_before
         self.timings.frames += len(frames.images)
         self.timings.detect_s += detect
-        self.timings.track_count_s += time.perf_counter() - started - detect
+        self.timings.track_s += track
         for name in frames.names:  # a merged box's crossing counts its vehicles
             for counter, n in results[name].counts().items():
                 lane = self.counter_lanes.get(counter)
@@ -345,11 +347,16 @@ class VisionSensor:
                     self._approach[lane].crossed(frames.t_s)
         if self._zones:
             self._watch_zones(frames, results)
+        self.timings.count_s += time.perf_counter() - started - detect - track
         if self.on_frame is not None:
             self.on_frame(frames, results)
 
     def _detect_s(self) -> float:
         return float(getattr(self.pipeline.detector, "busy_s", 0.0))
+
+    def _track_s(self) -> float:
+        cameras = getattr(self.pipeline, "cameras", None) or {}
+        return float(sum(getattr(c, "track_s", 0.0) for c in cameras.values()))
 
     def _watch_zones(self, frames: CameraFrames, results: Mapping[str, FrameResult]) -> None:
         from signalsight.vision.count import box_centres

@@ -192,7 +192,7 @@ def test_a_fixed_size_model_refuses_another_size(tmp_path):
 
 
 # Regression on a fixed clip of evaluation seeds (never used in training). Tolerance: the shipped
-# model measures precision 0.77 / recall 0.68 by day on evaluation seeds 0-1 (docs/detector.md;
+# model measures precision 0.77 / recall 0.68 by day on evaluation seeds 0-1 (docs/detection.md;
 # the issue-5 floor of 0.95 is NOT met: its threshold is chosen on real validation frames and it
 # misses most vehicles under 16 px); this clip of other seeds must stay above 0.5 for both, so a
 # broken decode, letterbox or model file fails while the small-sample spread does not.

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from signalsight.experiments.compare.tasks import Store, Task, run_task
+from signalsight.experiments.interrupted import Interrupted
 
 __all__ = ["Failure", "run_tasks"]
 
@@ -84,11 +85,15 @@ def run_tasks(
         progress(done, len(unique), unique[0])
     if not pending:
         return rows, failures
-    if address is None and workers == 1:
-        for task in pending:
-            finish(task, run_task(task))
-        return rows, failures
-    _run_dask(pending, workers, address, finish)
+    try:
+        if address is None and workers == 1:
+            for task in pending:
+                finish(task, run_task(task))
+            return rows, failures
+        _run_dask(pending, workers, address, finish)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the finished runs are in the store
+        kept = None if store is None else store.dir
+        raise Interrupted(done, len(unique), kept) from None
     return rows, failures
 
 

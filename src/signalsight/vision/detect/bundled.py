@@ -2,7 +2,7 @@
 
 The model (``models/yolotiny_centernet.onnx``: YOLOv3-Tiny's first convolutions with their COCO
 weights, trained by :mod:`signalsight.experiments.train_detector` on our renders and on real
-camera frames, see ``docs/detector.md``) takes a batch of letterboxed ``uint8`` BGR frames
+camera frames, see ``docs/detection.md``) takes a batch of letterboxed ``uint8`` BGR frames
 (``N x 288 x 512 x 3``; the cast and transpose happen inside the graph) and returns, at stride 8,
 
 - ``heat`` ``N x 1 x 36 x 64``: the vehicle-centre score (sigmoid), zero except at 3x3 local maxima;
