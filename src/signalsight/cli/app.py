@@ -158,6 +158,20 @@ def os_error_line(exc: OSError) -> str:
     return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
 
 
+SUMO_MODULES = ("libsumo", "sumolib", "sumo", "traci")
+
+
+def import_error_line(exc: ImportError) -> str:
+    """A missing module as one line with the command that installs it."""
+    name = (exc.name or str(exc)).split(".")[0]
+    if name in SUMO_MODULES:
+        return (
+            f"SUMO is not installed ({exc}): install it with: "
+            "pip install eclipse-sumo libsumo sumolib"
+        )
+    return f"a dependency is missing ({exc}): reinstall signalsight, e.g. pip install -e ."
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turn expected errors into one line and exit status 2; Ctrl-C
     and SIGTERM into one line and 130 / 143."""
@@ -178,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(getattr(exc, "exit_code", 2) or 2)
     except OSError as exc:
         print(f"signalsight: error: {os_error_line(exc)}", file=sys.stderr)
+        return 2
+    except ImportError as exc:  # a dependency missing from the environment
+        print(f"signalsight: error: {import_error_line(exc)}", file=sys.stderr)
         return 2
     except (ValueError, RuntimeError) as exc:
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__

@@ -380,7 +380,8 @@ def write_timelines(rep: Reproduction, out: Path) -> list[Path]:
 
 
 def write_outputs(rep: Reproduction, out: Path, argv: Sequence[str] | None = None) -> list[Path]:
-    """results.json, results.csv and the performance figures into ``out``."""
+    """results.json, results.md (the results page), results.csv and the performance figures
+    into ``out``."""
     import json
 
     import pandas as pd
@@ -389,8 +390,14 @@ def write_outputs(rep: Reproduction, out: Path, argv: Sequence[str] | None = Non
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
+    from signalsight.experiments.results_page import results_markdown
+
+    data = rep.to_dict(argv)
     path = out / "results.json"
-    path.write_text(json.dumps(rep.to_dict(argv), indent=2) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    written.append(path)
+    path = out / "results.md"  # the page docs/results.md is made of
+    path.write_text(results_markdown(data), encoding="utf-8")
     written.append(path)
     path = out / "results.csv"
     pd.DataFrame(rep.rows).drop(columns=["initial_greens_s", "vision"]).to_csv(path, index=False)
