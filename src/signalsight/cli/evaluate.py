@@ -342,6 +342,7 @@ def evaluate_count_command(
             out=out,
             progress=progress,
         )
+        progress("evaluated", 1.0)
     if as_json:
         print_json(report.to_dict())
         return
