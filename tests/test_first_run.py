@@ -167,3 +167,16 @@ def test_the_console_script_runs_as_a_module():
         [sys.executable, "-m", "signalsight", "--version"], capture_output=True, text=True
     )
     assert done.returncode == 0 and done.stdout.strip() == __version__
+
+
+@pytest.mark.sumo
+def test_compare_shows_one_line_per_run_and_nothing_with_quiet(capsys):
+    argv = [
+        "compare", "--scenarios", "80/20", "--controllers", "fixed", "--seeds", "2",
+        "--tune-seeds", "0", "--duration", "30", "--workers", "1", "--sensor", "truth",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    lines = [x for x in capsys.readouterr().err.splitlines() if x.startswith("compare: ")]
+    assert len(lines) == 2 and lines[-1].startswith("compare: evaluating 2/2 done, 0 left")
+    assert main([*argv, "--quiet"]) == 0
+    assert "compare: " not in capsys.readouterr().err

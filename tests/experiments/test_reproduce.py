@@ -157,9 +157,12 @@ def test_write_outputs_json_csv_and_figures(runs, tmp_path):
     out = tmp_path / "out"
     assert written == [
         out / "results.json",
+        out / "results.md",
         out / "results.csv",
         out / "performance_experiment1.png",
     ]
+    page = (out / "results.md").read_text()  # the results page, made of the same JSON
+    assert page.startswith("# Results\n") and "Table VII" in page
     data = json.loads((out / "results.json").read_text())
     assert data["rows"] == json.loads(json.dumps(rep.rows))
     assert data["provenance"]["command"] == "signalsight reproduce --experiment 1"
