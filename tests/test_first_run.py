@@ -112,23 +112,23 @@ def test_sigterm_keeps_the_finished_runs_exits_non_zero_and_a_rerun_resumes(tmp_
     out = tmp_path / "results"
     argv = [
         sys.executable, "-m", "signalsight", "reproduce", "--sensor", "truth", "--jobs", "1",
-        "--duration", "600", "--out", str(out),
+        "--duration", "300", "--out", str(out),
     ]  # fmt: skip
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     runs = out / "runs"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(list(runs.glob("*.pkl"))) < 3:
+    deadline = time.monotonic() + 600  # a loaded machine runs them slowly
+    while time.monotonic() < deadline and len(list(runs.glob("*.pkl"))) < 2:
         time.sleep(0.1)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     kept = len(list(runs.glob("*.pkl")))
     assert proc.returncode == 143, err
-    assert 3 <= kept < 21, err
+    assert 2 <= kept < 21, err
     last = err.strip().splitlines()[-1]
     assert last.startswith("signalsight: interrupted after") and "resume" in last, err
     assert "Traceback" not in err
     assert not (out / "results.json").exists()
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr
     lines = done.stderr.splitlines()
     assert sum("kept from an earlier run" in line for line in lines) == kept

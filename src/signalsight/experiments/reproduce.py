@@ -68,7 +68,7 @@ def _run_job(args: tuple[Job, TwoRingNetwork]) -> tuple[Job, RunResult]:
     return job, run_ring(job.scenario, network, job.config)
 
 
-VISION_WEIGHT = 40.0  # a vision run costs about forty truth runs of the same length (measured)
+VISION_WEIGHT = 300.0  # a 900-s vision run took 577 s (median of 14), a truth run 1.3-1.9 s
 
 
 def job_weight(job: Job) -> float:
