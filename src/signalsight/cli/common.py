@@ -94,7 +94,8 @@ class RunProgress:
     * ``quiet``: nothing.
 
     The ETA weighs the runs: ``weight`` says what a run costs compared with the others (a
-    vision run costs some three hundred truth runs), so it does not read the first fast runs as the pace.
+    vision run costs some three hundred truth runs), so that the first fast runs do not set the
+    pace.
     ``min_interval_s`` keeps the lines of a fine-grained count (frames) to one per interval.
 
     >>> p = RunProgress("reproduce", terminal=False)
