@@ -106,9 +106,14 @@ def test_a_disk_that_fills_while_writing_is_one_line(monkeypatch, capsys, tmp_pa
 
 @pytest.mark.sumo
 @pytest.mark.slow
-def test_sigterm_keeps_the_finished_runs_exits_non_zero_and_a_rerun_resumes(tmp_path):
-    """A real reproduction (truth sensor, one worker) stopped by SIGTERM once some runs have
-    finished; the same command then runs only what is missing."""
+@pytest.mark.parametrize(
+    ("signum", "status"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["sigterm", "ctrl-c"]
+)
+def test_a_stop_keeps_the_finished_runs_exits_non_zero_and_a_rerun_resumes(
+    tmp_path, signum, status
+):
+    """A real reproduction (truth sensor, one worker) stopped by SIGTERM or Ctrl-C (SIGINT) once
+    some runs have finished; the same command then runs only what is missing."""
     out = tmp_path / "results"
     argv = [
         sys.executable, "-m", "signalsight", "reproduce", "--sensor", "truth", "--jobs", "1",
@@ -119,10 +124,10 @@ def test_sigterm_keeps_the_finished_runs_exits_non_zero_and_a_rerun_resumes(tmp_
     deadline = time.monotonic() + 600  # a loaded machine runs them slowly
     while time.monotonic() < deadline and len(list(runs.glob("*.pkl"))) < 2:
         time.sleep(0.1)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signum)
     _, err = proc.communicate(timeout=60)
     kept = len(list(runs.glob("*.pkl")))
-    assert proc.returncode == 143, err
+    assert proc.returncode == status, err
     assert 2 <= kept < 21, err
     last = err.strip().splitlines()[-1]
     assert last.startswith("signalsight: interrupted after") and "resume" in last, err
