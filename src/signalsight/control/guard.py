@@ -38,6 +38,7 @@ from typing import Any
 from signalsight.control.eventlog import NULL_LOG, EventLog
 from signalsight.control.junction import GREEN_CHARS, Junction
 from signalsight.control.monitor import LinkMonitor, LinkProblem
+from signalsight.control.service import ServiceBound
 from signalsight.control.state import Interval, SignalHead, SignalState
 from signalsight.control.timing import TimingRules
 
@@ -154,19 +155,7 @@ class SignalGuard:
         )
         if len(fallback) != n:
             raise ValueError(f"expected {n} fallback greens, got {fallback}")
-        max_red = cfg.max_red_s or (None,) * n
-        if len(max_red) != n:
-            raise ValueError(f"expected {n} max reds (one per stage), got {cfg.max_red_s}")
-        for k, m in enumerate(max_red):
-            # after stage k's green: its clearance, then every other stage's minimum and clearance
-            need = sum(rules.min_green_s + st.clearance_s for st in junction.stages)
-            need -= rules.min_green_s
-            if m is not None and m < need - _EPS:
-                raise ValueError(
-                    f"max red {m} s of stage {k} cannot hold the other stages' minimum greens "
-                    f"and the clearances (= {need} s)"
-                )
-        self._max_red = tuple(max_red)
+        self.service = ServiceBound(junction, rules, cfg.max_red_s)
         self._fallback_greens = tuple(
             min(max(g, rules.min_green_s), rules.max_green_s) for g in fallback
         )
@@ -180,9 +169,7 @@ class SignalGuard:
 
     def reset(self) -> None:
         self._state: SignalState | None = None
-        n = self._junction.n_stages
-        self._green_start_s = [0.0] * n  # each stage's last green start (or the run's start)
-        self._green_end_s = [0.0] * n  # each stage's last green end (or the run's start)
+        self.service.restart(0.0)
         self._fallback = False
         self._fallback_greens_served = 0
         self._fallback_reasons: set[str] = set()
@@ -229,53 +216,8 @@ class SignalGuard:
         return s.amber_s, s.all_red_s
 
     def service_deadline_s(self, stage: int) -> float:
-        """Latest start of ``stage``'s next green: ``max_cycle_s`` after its last green start,
-        or its max red after its last green end where one is set (the service bound)."""
-        due = self._green_start_s[stage] + self._rules.max_cycle_s
-        max_red = self._max_red[stage]
-        if max_red is not None:
-            due = min(due, self._green_end_s[stage] + max_red)
-        return due
-
-    def _deadlines(self, green: SignalState) -> dict[int, float]:
-        """Per stage, the latest start of its next green while ``green`` runs (the green stage's
-        own: ``max_cycle_s`` after this green's start)."""
-        deadlines = {k: self.service_deadline_s(k) for k in range(self._junction.n_stages)}
-        deadlines[green.stage] = green.since_s + self._rules.max_cycle_s
-        return deadlines
-
-    def _service_order(
-        self,
-        green: SignalState,
-        first: int | None = None,
-        deadlines: dict[int, float] | None = None,
-    ) -> list[int]:
-        """Every stage in the order that meets the service bounds best after ``green`` ends:
-        ``first`` (if given), then earliest deadline first (the current stage with its next
-        deadline; never first, as a stage cannot follow itself)."""
-        r = self._rules
-        stages = self._junction.stages
-        deadlines = deadlines or self._deadlines(green)
-        # a bound on a green's start is one on its end (start + minimum green + clearance):
-        # sorted by that, the order is Jackson's, which keeps every bound whenever one can
-        due = {k: d + r.min_green_s + stages[k].clearance_s for k, d in deadlines.items()}
-        rest = sorted((k for k in deadlines if k != first), key=lambda k: (due[k], k))
-        if first is None and rest[0] == green.stage:  # a stage cannot follow itself
-            rest[0], rest[1] = rest[1], rest[0]
-        return ([first] if first is not None else []) + rest
-
-    def _latest_end_s(self, green: SignalState, first: int | None = None) -> float:
-        """Latest end of ``green`` that still starts every stage by its deadline when the
-        stages follow :meth:`_service_order` with their minimum greens."""
-        r = self._rules
-        stages = self._junction.stages
-        deadlines = self._deadlines(green)
-        wait = stages[green.stage].clearance_s
-        latest = math.inf
-        for k in self._service_order(green, first, deadlines):
-            latest = min(latest, deadlines[k] - wait)
-            wait += r.min_green_s + stages[k].clearance_s
-        return latest
+        """Latest start of ``stage``'s next green (the service bound, :class:`ServiceBound`)."""
+        return self.service.deadline_s(stage)
 
     def green_deadline_s(self, state: SignalState) -> float:
         """Latest end of ``state``'s green: its max green, or earlier where another stage's
@@ -283,19 +225,12 @@ class SignalGuard:
         earliest-deadline order; on the grid of the step times seen, so that the last step
         before the bound ends it) — never before its minimum green."""
         r = self._rules
-        latest = self._latest_end_s(state)
+        latest = self.service.latest_end_s(state)
         if self._tick_s > 0 and math.isfinite(latest):
             ticks = math.floor((latest - state.since_s) / self._tick_s + 1e-6)
             latest = state.since_s + ticks * self._tick_s
         latest = min(state.since_s + r.max_green_s, latest)
         return max(latest, state.since_s + r.min_green_s)
-
-    def _served_target(self, t_s: float, green: SignalState, to: int) -> int:
-        """``to``, or the stage whose bound comes first where serving ``to`` next would make a
-        stage miss its bound."""
-        if t_s <= self._latest_end_s(green, first=to) + _EPS:
-            return to
-        return next(k for k in self._service_order(green) if k != green.stage)
 
     def check_plan(self, greens_s: object) -> str | None:
         """Why a fixed plan may not run at this junction, or ``None`` (see
@@ -311,9 +246,7 @@ class SignalGuard:
             raise ValueError(f"stage must be in 0..{n - 1}, got {stage}")
         self.reset()
         state = SignalState(stage, Interval.GREEN, t_s)
-        # every stage's wait counts from the start
-        self._green_start_s = [t_s] * n
-        self._green_end_s = [t_s] * n
+        self.service.restart(t_s)  # every stage's wait counts from the start
         links = self._junction.links(state)
         problems = self.monitor.check(t_s, links)
         if problems:
@@ -342,8 +275,7 @@ class SignalGuard:
         for k in range(self._junction.n_stages):
             if k in calls or (cur is not None and cur.is_green(k)):
                 continue
-            self._green_start_s[k] = max(self._green_start_s[k], t_s)
-            self._green_end_s[k] = max(self._green_end_s[k], t_s)
+            self.service.no_demand(k, t_s)
 
     def step(self, t_s: float, requested: SignalState) -> SignalState:
         cur = self.state
@@ -392,7 +324,7 @@ class SignalGuard:
         if not (cur.interval is Interval.GREEN and nxt.interval is Interval.AMBER):
             return nxt
         wanted = nxt.target(n)
-        to = self._served_target(t_s, cur, wanted)
+        to = self.service.served_target(t_s, cur, wanted)
         if to == wanted:
             return nxt
         self.service_overrides += 1
@@ -450,8 +382,7 @@ class SignalGuard:
         stage = overlap.index(max(overlap))
         self._enter_fallback(t_s, reason)
         # the service bounds count from the take-over
-        n = self._junction.n_stages
-        self._green_start_s, self._green_end_s = [t_s] * n, [t_s] * n
+        self.service.restart(t_s)
         if greens or yellows:
             # a running yellow finishes its minimum; new yellows get the whole one
             ends = [self.monitor.since_s(i) + r.amber_s for i in yellows]
@@ -604,9 +535,9 @@ class SignalGuard:
                 self._override = None
         prev = self._state
         if prev is not None and prev.interval is Interval.GREEN and state != prev:
-            self._green_end_s[prev.stage] = t_s
+            self.service.green_ended(prev.stage, t_s)
         if state.interval is Interval.GREEN:
-            self._green_start_s[state.stage] = t_s
+            self.service.green_started(state.stage, t_s)
             if self._fallback and self._state is not None:
                 self._fallback_greens_served += 1
                 release = self._config.release_after_cycles
