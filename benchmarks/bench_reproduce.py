@@ -25,7 +25,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-STAGES = ("render_s", "detect_s", "track_s", "count_s", "sumo_s", "control_s")
+from signalsight.experiments.results_page import STAGES, distinct_runs
+
 DEFAULT_VISION_FRAMES = 14 * 900 * 5 * 4  # reproduce's default: 14 vision runs of 900 s, 4 cameras
 
 
@@ -75,11 +76,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.source is not None:
         data = json.loads(args.source.read_text(encoding="utf-8"))
-        seen: dict[tuple, dict] = {}
-        for r in data["rows"]:
-            if r.get("vision"):
-                seen.setdefault((r["left"], r["right"], r["controller"]), r)
-        rows = list(seen.values())
+        rows = [r for r in distinct_runs(data["rows"]) if r.get("vision")]
         for row in rows:
             _print_run(row)
         command = data.get("provenance", {}).get("command", "?")

@@ -100,7 +100,7 @@ class RunProgress:
 
     >>> p = RunProgress("reproduce", terminal=False)
     >>> p.start("runs", total=2, total_weight=2.0)
-    >>> p.finished("runs", "0.100 fixed", wall_s=1.5)  # doctest: +SKIP
+    >>> p.finished("runs", "0.100 fixed", wall_s=1.5)  # one line on stderr
     """
 
     def __init__(

@@ -107,7 +107,7 @@ def evaluate_detect_command(
     with RunProgress(f"evaluate detect {backend}", quiet=quiet, min_interval_s=10) as shown:
 
         def progress(done: int, total: int) -> None:
-            if done == 0 or unit not in started:
+            if unit not in started:
                 started.add(unit)
                 shown.start(unit, total=total)
             if done:

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 from signalsight.experiments.interrupted import Interrupted
 from signalsight.experiments.paper import PaperGroup, paper_groups
@@ -78,6 +78,7 @@ def job_weight(job: Job) -> float:
     return w * VISION_WEIGHT if job.config.sensor == "vision" else w
 
 
+@runtime_checkable
 class Progress(Protocol):
     """What :func:`run_jobs` reports to: the number of runs at the start, each run as it ends."""
 
@@ -211,21 +212,24 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class _CallbackProgress:
+    """A plain ``progress(done, total, job)`` callable as a :class:`Progress`."""
+
+    def __init__(self, callback: Callable[[int, int, Job], None]) -> None:
+        self.callback = callback
+        self.total = 0
+
+    def start(self, total: int, total_weight: float) -> None:
+        self.total = total
+
+    def finished(self, job: Job, result: RunResult, done: int, *, cached: bool) -> None:
+        self.callback(done, self.total, job)
+
+
 def _as_progress(progress: Progress | Callable[[int, int, Job], None] | None) -> Progress | None:
-    if progress is None or hasattr(progress, "finished"):
-        return progress  # type: ignore[return-value]
-    callback = progress
-
-    class _Callback:
-        total = 0
-
-        def start(self, total: int, total_weight: float) -> None:
-            self.total = total
-
-        def finished(self, job: Job, result: RunResult, done: int, *, cached: bool) -> None:
-            callback(done, self.total, job)
-
-    return _Callback()
+    if progress is None or isinstance(progress, Progress):
+        return progress
+    return _CallbackProgress(progress)
 
 
 def row_for(group: PaperGroup | None, result: RunResult) -> dict[str, Any]:

@@ -27,7 +27,9 @@ from signalsight.experiments.report import markdown_tables
 __all__ = [
     "README_BEGIN",
     "README_END",
+    "STAGES",
     "compare_truth_rows",
+    "distinct_runs",
     "headline_markdown",
     "replace_readme_block",
     "results_markdown",
@@ -39,7 +41,7 @@ TRUTH_FIELDS = ("avg_speed_kmh", "time_lost_per_pass_s", "sumo_time_loss_per_pas
 STAGES = ("render_s", "detect_s", "track_s", "count_s", "sumo_s", "control_s")
 
 
-def _runs(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+def distinct_runs(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     """One row per distinct run (group 0.150 and 50/50 are the same run, listed twice)."""
     seen: dict[tuple[Any, ...], Mapping[str, Any]] = {}
     for r in rows:
@@ -95,7 +97,7 @@ def headline_markdown(data: Mapping[str, Any]) -> str:
 
 def _cost_markdown(data: Mapping[str, Any]) -> list[str]:
     """Where the vision runs' time went: per stage, the median over runs and the sum."""
-    runs = [r for r in _runs(data["rows"]) if r.get("vision")]
+    runs = [r for r in distinct_runs(data["rows"]) if r.get("vision")]
     if not runs:
         return []
     timings = [r["vision"]["timings_s"] for r in runs]
@@ -129,7 +131,7 @@ def _cost_markdown(data: Mapping[str, Any]) -> list[str]:
 
 
 def _counting_markdown(data: Mapping[str, Any]) -> list[str]:
-    runs = [r for r in _runs(data["rows"]) if r.get("vision")]
+    runs = [r for r in distinct_runs(data["rows"]) if r.get("vision")]
     if not runs:
         return []
     out = [
@@ -154,8 +156,8 @@ def _counting_markdown(data: Mapping[str, Any]) -> list[str]:
 def results_markdown(data: Mapping[str, Any]) -> str:
     """The whole page: how it was made, the headline, Tables V–VIII with SUMO's time loss, the
     counts through the cameras, the guard's record and the vision runs' cost."""
-    violations = sum(int(r.get("guard_violations") or 0) for r in _runs(data["rows"]))
-    overrides = sum(int(r.get("service_overrides") or 0) for r in _runs(data["rows"]))
+    violations = sum(int(r.get("guard_violations") or 0) for r in distinct_runs(data["rows"]))
+    overrides = sum(int(r.get("service_overrides") or 0) for r in distinct_runs(data["rows"]))
     parts = [
         "# Results",
         "",
