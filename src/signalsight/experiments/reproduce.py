@@ -200,16 +200,24 @@ def _run_pool(
             job, result = fut.result()
             finish(job, result, cached=False)
     except BaseException:
-        for proc in list(getattr(pool, "_processes", {}).values()):
+        procs = list(getattr(pool, "_processes", {}).values())
+        for proc in procs:
             proc.terminate()
+        for proc in procs:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown()
 
 
 def _worker_init() -> None:
-    """Workers leave Ctrl-C to the parent, which stops them (no traceback from each)."""
+    """Workers leave Ctrl-C to the parent, which stops them (no traceback from each), and die
+    on the parent's SIGTERM: a forked worker must not keep the command line's handler, which
+    would turn it into an exception that the pool reports and then takes the next run."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 class _CallbackProgress:
