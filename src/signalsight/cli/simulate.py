@@ -106,6 +106,15 @@ TlsStates = Annotated[
         "(implies --check-tls-states).",
     ),
 ]
+HiresLog = Annotated[
+    Path | None,
+    typer.Option(
+        "--hires-log",
+        help="Write the run's hi-res event log here (.csv or .parquet): the Indiana / Purdue "
+        "enumerations (phase events 1, 4-11, calls 43/44, detectors 81/82) that ATSPM tools "
+        "read; 'signalsight atspm FILE' computes the measures.",
+    ),
+]
 
 
 def simulate(
@@ -140,13 +149,15 @@ def simulate(
     video: opt.Video = None,
     check_tls_states: CheckTlsStates = False,
     tls_states: TlsStates = None,
+    hires_log: HiresLog = None,
     as_json: opt.Json = False,
 ) -> None:
     """Simulate one scenario under one controller: the paper's rings or your SUMO junction.
 
     Examples: signalsight simulate --group 80/20 --controller actuated --sensor truth --json;
     signalsight simulate --sumocfg my.sumocfg --controller max-pressure --warmup 300;
-    signalsight simulate --sumocfg my.sumocfg --additional detectors.add.xml --check-tls-states
+    signalsight simulate --sumocfg my.sumocfg --additional detectors.add.xml --check-tls-states;
+    signalsight simulate --group 80/20 --controller smart --sensor truth --hires-log run.csv
 
     Safety: every signal change passes the guard. Every link that loses its right of way \
 (including protected to permitted, G to g) shows yellow (>= 4 s), then red; a green starts \
@@ -163,6 +174,8 @@ refusal and fault, service_overrides each next stage the guard replaced to keep 
         run = simulate_from_options(options, on_start=say)
     for path in run.written:
         err.print(f"wrote {path}")
+    if run.result.hires is not None:
+        err.print(f"wrote {run.result.hires['log']} ({run.result.hires['events']} hi-res events)")
     check = run.result.tls_check
     if check is not None:
         err.print(tls_check_line(check), highlight=False, soft_wrap=True)

@@ -211,6 +211,7 @@ class SimulateOptions:
     video: Path | None = None
     check_tls_states: bool = False
     tls_states: Path | None = None
+    hires_log: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -276,6 +277,7 @@ def simulate_from_options(
         min_all_red_s=o.min_all_red,
         check_tls=o.check_tls_states or o.tls_states is not None,
         tls_states=None if o.tls_states is None else str(o.tls_states),
+        hires_log=None if o.hires_log is None else str(o.hires_log),
     )
     if on_start is not None:
         on_start(f"simulating {choice.title}, {o.controller} control, {o.sensor} sensor")

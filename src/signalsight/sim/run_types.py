@@ -66,6 +66,9 @@ class RunConfig:
             (:mod:`signalsight.sim.tls_check`; the outcome is :attr:`RunResult.tls_check`).
         tls_states: where SUMO writes that record (implies ``check_tls``); ``None`` with
             ``check_tls``: a file in the run's work folder.
+        hires_log: write the run's hi-res event log (Indiana enumerations, ``.csv`` or
+            ``.parquet``) here, with SUMO's arrival truth in :attr:`RunResult.hires`; ``None``
+            for none.
     """
 
     controller: str = "fixed"
@@ -88,6 +91,7 @@ class RunConfig:
     min_all_red_s: float = 0.0
     check_tls: bool = False
     tls_states: str | None = None
+    hires_log: str | None = None
 
     def __post_init__(self) -> None:
         spec = get_controller(self.controller)
@@ -116,6 +120,12 @@ class RunConfig:
         spec.check_options(dict(self.controller_options))
         if spec.sumo_logic is not None:
             spec.params(dict(self.controller_options))  # validates the values too
+        if self.hires_log is not None and not str(self.hires_log).lower().endswith(
+            (".csv", ".parquet")
+        ):
+            raise ValueError(
+                f"--hires-log must name a .csv or .parquet file, got {self.hires_log!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -146,6 +156,7 @@ class RunResult:
     controller_params: dict[str, Any] = field(default_factory=dict)
     period_s: tuple[float, float] = (0.0, 0.0)
     tls_check: dict[str, Any] | None = None
+    hires: dict[str, Any] | None = None
 
     @property
     def counting_accuracy(self) -> float | None:
@@ -178,5 +189,6 @@ class RunResult:
             "vision": self.vision,
             "wall_s": self.wall_s,
             "tls_check": self.tls_check,
+            "hires": self.hires,
             "config": cfg,
         }

@@ -298,6 +298,19 @@ def simulate(
     guard = w.sequencer.guard
     ring = prepared.ring
     tls_check = None if record is None else _tls_check(record, prepared, config, guard, end_s)
+    hires = None
+    if w.hires is not None and config.hires_log is not None:
+        path = w.hires.write(config.hires_log, end_s)
+        truth = w.hires.truth
+        hires = {
+            "log": str(path),
+            "events": len(w.hires.recorder.events),
+            "start": w.hires.recorder.start.isoformat(),
+            "measured_from_s": prepared.measured_from_s,
+            "nema": w.hires.nema.to_dict(),
+            # the whole run, as the log: the cross-check compares the same period
+            "truth": None if truth is None else truth.summary(),
+        }
     return RunResult(
         label=prepared.name if ring is None else ring.label,
         config=config,
@@ -325,4 +338,5 @@ def simulate(
         controller_params=controller_params,
         period_s=(prepared.begin_s, end_s),
         tls_check=tls_check,
+        hires=hires,
     )

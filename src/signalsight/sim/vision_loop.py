@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from signalsight.control.hires import DetectorChannel
 from signalsight.sim.camera_feed import SumoCameraFeed
 from signalsight.sim.cameras import CameraRig, build_camera_rig
 from signalsight.traffic.paper_metrics import counting_accuracy  # its old home: re-exported
@@ -32,7 +33,14 @@ from signalsight.vision.sensor import (
 from signalsight.vision.track import create_tracker
 from signalsight.vision.video import AnnotatedVideo
 
-__all__ = ["VisionLoop", "build_vision", "counting_accuracy", "loop_zones", "measuring_rig"]
+__all__ = [
+    "VisionLoop",
+    "build_vision",
+    "counting_accuracy",
+    "detector_zones",
+    "loop_zones",
+    "measuring_rig",
+]
 
 
 @dataclass
@@ -203,4 +211,35 @@ def loop_zones(
             far = min(near + length_m, lane.length_m)
             poly = lane_strip_px(camera, lane, -far, -near, n=3)
             zones.append(ViewZone(camera.name, lane.lane_id, tuple(poly), "loop"))
+    return zones
+
+
+def detector_zones(
+    rig: CameraRig, detectors: Sequence[DetectorChannel], *, min_length_m: float = 6.0
+) -> list[ViewZone]:
+    """The hi-res log's detector channels on the cameras: per channel, the image region of its
+    stretch of lane (a stop-bar presence zone, an advance zone), at least ``min_length_m`` long
+    (centred on the channel's zone) so that a box centre cannot jump it between two frames.
+    A channel whose lane no camera sees gets no zone (and logs nothing)."""
+    zones = []
+    for i, camera in enumerate(rig.cameras):
+        for lane in rig.lanes_of(i):
+            for d in detectors:
+                if d.lane != lane.lane_id:
+                    continue
+                near, far = d.near_m, d.far_m
+                if far - near < min_length_m:
+                    mid = (near + far) / 2
+                    near = max(mid - min_length_m / 2, 0.0)
+                    far = near + min_length_m
+                far = min(far, lane.length_m)
+                if far <= near:
+                    continue
+                try:
+                    poly = lane_strip_px(camera, lane, -far, -near, n=3)
+                except ValueError:  # the stretch is not in this camera's picture
+                    continue
+                zones.append(
+                    ViewZone(camera.name, lane.lane_id, tuple(poly), "detector", channel=d.channel)
+                )
     return zones

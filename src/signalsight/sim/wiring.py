@@ -20,10 +20,12 @@ from signalsight.control.controllers import (
 from signalsight.control.eventlog import NULL_LOG, EventLog, JsonlEventLog
 from signalsight.control.guard import GuardConfig
 from signalsight.control.health import CheckedMeasurements, HealthConfig, HealthMonitor
-from signalsight.control.signal import Interval, SignalSequencer
+from signalsight.control.hires import Termination
+from signalsight.control.signal import Interval, SignalSequencer, SignalState
 from signalsight.control.watchdog import WatchedController
 from signalsight.sim.approach_eval import ApproachErrors
 from signalsight.sim.controllers import ControllerContext, get_controller
+from signalsight.sim.hires import HiResFeed
 from signalsight.sim.junction import SumoSignalHead
 from signalsight.sim.metrics import MetricsCollector
 from signalsight.sim.programs import PROGRAM_ID, write_program
@@ -178,6 +180,16 @@ class Wiring:
         self._phases: list[tuple[str, float, tuple[int, ...]]] | None = None
         j = prepared.junction
         self._stage_lanes = [j.stage_lanes(k) for k in range(j.n_stages)]
+        self.hires: HiResFeed | None = None
+        if config.hires_log is not None:
+            self.hires = HiResFeed(
+                sumo,
+                prepared,
+                vision=vision,
+                plan_based=isinstance(controller, (FixedTimeController, WebsterController)),
+                sumo_logic=controller is None,
+                step_s=config.step_s,
+            )
         if controller is None:  # SUMO's logic runs the lights, the guard watches
             sumo.trafficlight.setProgram(prepared.tls_id, PROGRAM_ID)
             if vision is not None and spec.sumo_logic == "actuated":
@@ -185,6 +197,8 @@ class Wiring:
         else:
             self.watched = WatchedController(controller, self.sequencer.guard)
             self.sequencer.start(prepared.begin_s)
+            if self.hires is not None:
+                self.hires.signal(prepared.begin_s, self.head.last_state)
 
     def tick(self, k: int, t: float) -> CheckedMeasurements | None:
         """Read, decide, apply at ``t``; then one SUMO step. Returns what the controller read
@@ -197,8 +211,11 @@ class Wiring:
                 self.events.write("count", t, counts=dict(measured.counts))
             if self.watched is not None:
                 seq = self.sequencer
+                before = seq.state
                 decision = self.watched.decide(t, measured, seq.state)
                 seq.step(t, decision, self._calls(measured))
+                if self.hires is not None and seq.state != before:
+                    self._hires_signal(self.hires, t, before)
             if self.approach_errors is not None and k % self._eval_every == 0:
                 self.approach_errors.add(measured.approach, self.truth.approach(t))
             for loop_id, lane in self.loops.items():
@@ -218,7 +235,17 @@ class Wiring:
             self._watch_sumo(t + step)
         if self.vision is not None:
             self.vision.feed(t + step, self.sumo)
+        if self.hires is not None:
+            self.hires.after_step(t + step)
         return measured
+
+    def _hires_signal(self, hires: HiResFeed, t: float, before: SignalState) -> None:
+        """Our light changed at ``t``: to the hi-res log, with why a green ended."""
+        termination = None
+        if before.interval is Interval.GREEN and not self.sequencer.state.is_green(before.stage):
+            deadline = self.sequencer.guard.green_deadline_s(before)
+            termination = hires.termination_of_ours(t >= deadline - 1e-6)
+        hires.signal(t, self.head.last_state, termination)
 
     def _calls(self, measured: CheckedMeasurements) -> frozenset[int] | None:
         """The stages with demand, for the guard's service bound: a vehicle in view on one of
@@ -272,6 +299,8 @@ class Wiring:
     def _take_over(self, t: float, reason: str) -> None:
         """The guard takes the lights: clearance, then the fixed plan."""
         self.sequencer.take_over(t, reason)
+        if self.hires is not None:
+            self.hires.signal(t, self.head.last_state, Termination.FORCE_OFF)
         self.loops = {}
         self.watched = WatchedController(
             FixedTimeController(self.prepared.fixed_greens_s, tick_s=self.config.step_s),
@@ -282,6 +311,8 @@ class Wiring:
         links = self.head.shown()
         if not self.shown or self.shown[-1][1] != links:
             self.shown.append((t, links))
+            if self.hires is not None:
+                self.hires.signal(t, links)
         problems = self.sequencer.guard.observe(t, links)
         if problems:  # a state the preview did not foresee: caught one step late
             self._take_over(t, problems[0].reason)

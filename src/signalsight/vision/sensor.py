@@ -138,7 +138,8 @@ class ViewZone:
         polygon_px: the region, in the image (box centres inside it are on the stretch).
         kind: ``"queue"`` — count the vehicles in it (``Measurements.queue_veh``); ``"loop"`` —
             a virtual induction loop: the time since a vehicle was last in it
-            (``Measurements.gap_s``).
+            (``Measurements.gap_s``); ``"detector"`` — a detector channel of the hi-res log:
+            on while a box centre is in it, off when none is (:meth:`VisionSensor.take_edges`).
         ruler: on a queue zone of an approach lane, the lane's distance calibration: then
             ``read`` also reports what is seen of the approach (``Measurements.approach``).
     """
@@ -148,10 +149,16 @@ class ViewZone:
     polygon_px: tuple[tuple[float, float], ...]
     kind: str = "queue"
     ruler: LaneRuler | None = None
+    channel: int | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in ("queue", "loop"):
-            raise ValueError(f"a view zone is 'queue' or 'loop', got {self.kind!r}")
+        if self.kind not in ("queue", "loop", "detector"):
+            raise ValueError(f"a view zone is 'queue', 'loop' or 'detector', got {self.kind!r}")
+        if (self.kind == "detector") != (self.channel is not None):
+            raise ValueError(
+                f"zone of lane {self.lane_id!r}: a 'detector' zone (and only one) names its "
+                f"channel, got kind {self.kind!r} and channel {self.channel!r}"
+            )
         if len(self.polygon_px) < 3:
             raise ValueError(
                 f"zone of lane {self.lane_id!r}: expected a polygon, got {self.polygon_px}"
@@ -302,6 +309,8 @@ class VisionSensor:
         self._delayed: deque[CameraFrames] = deque()
         self._queue: dict[str, int] = {}
         self._last_on_loop: dict[str, float] = {}
+        self._detector_on: dict[int, bool] = {}
+        self._edges: list[tuple[float, int, bool]] = []
         for estimator in getattr(self, "_approach", {}).values():
             estimator.reset()
 
@@ -363,6 +372,7 @@ class VisionSensor:
 
         centres = {n: box_centres(results[n].detections) for n in frames.names}
         queue: dict[str, int] = {}
+        occupied: dict[int, bool] = {}
         for zone, path in self._zones:
             pts = centres.get(zone.camera)
             inside = int(path.contains_points(pts).sum()) if pts is not None and len(pts) else 0
@@ -374,9 +384,21 @@ class VisionSensor:
                     ids = results[zone.camera].detections.tracker_id
                     ids = np.full(len(pts), -1) if ids is None else np.asarray(ids)
                     estimator.update(frames.t_s, pts[mask], ids[mask])
+            elif zone.kind == "detector":  # one channel may be seen by more than one camera
+                channel = int(zone.channel or 0)
+                occupied[channel] = occupied.get(channel, False) or inside > 0
             elif inside:
                 self._last_on_loop[zone.lane_id] = frames.t_s
+        for channel, on in occupied.items():
+            if self._detector_on.get(channel, False) != on:
+                self._detector_on[channel] = on
+                self._edges.append((frames.t_s, channel, on))
         self._queue = queue
+
+    def take_edges(self) -> list[tuple[float, int, bool]]:
+        """The detector zones' edges since the last call: ``(t_s, channel, on)``, in time order."""
+        edges, self._edges = self._edges, []
+        return edges
 
     def read(self, t_s: float) -> Measurements:
         if not self._zones:

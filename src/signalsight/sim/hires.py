@@ -1,0 +1,340 @@
+"""A run's hi-res event log: what the head showed and what the detectors saw, as Indiana events.
+
+:class:`HiResFeed` is fed by :class:`~signalsight.sim.wiring.Wiring` once per step. The phase
+events come from the per-link string the light displayed (ours through the guard, or SUMO's own
+logic); why each green ended comes from the controller (ours: at its maximum a max-out, ended by
+a timing plan a force-off, ended on demand a gap-out; SUMO's actuated / delay-based logic: at the
+program phase's ``maxDur`` a max-out, else a gap-out). The detector events come from
+
+* the truth sensor: SUMO's vehicles over each channel's stretch of lane (a vehicle occupies
+  ``[front, front + length]`` metres upstream of the stop line), read after every step;
+* the vision sensor: the channel's zone on the cameras (:func:`~signalsight.sim.vision_loop.
+  detector_zones`), on while a box centre is in it — pixels only.
+
+Evaluation only (never a control path): :class:`ArrivalTruth` records, from SUMO, each vehicle's
+arrival at its stop line or at the back of its queue and the queue each green left behind — the
+ground truth that ``signalsight atspm`` 's arrivals on green and split failures are held against.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+from signalsight.control.hires import (
+    DEFAULT_START,
+    HiResRecorder,
+    NemaMap,
+    Termination,
+    write_hires,
+    write_sidecar,
+)
+from signalsight.control.junction import GREEN_CHARS
+
+if TYPE_CHECKING:
+    from signalsight.sim.setup import Prepared
+    from signalsight.sim.vision_loop import VisionLoop
+
+__all__ = ["ArrivalTruth", "HiResFeed", "nema_map_for"]
+
+_HALTED_MS = 0.1  # SUMO's halting speed (m/s): a vehicle slower than this is queued
+
+
+def nema_map_for(sumo: ModuleType, prepared: Prepared, advance_m: float | None = None) -> NemaMap:
+    """The default :class:`NemaMap` of a prepared junction, with its lanes' lengths."""
+    lengths = {lane: float(sumo.lane.getLength(lane)) for lane in prepared.junction.lanes}
+    kwargs: dict[str, Any] = {} if advance_m is None else {"advance_m": advance_m}
+    return NemaMap.from_junction(prepared.junction, lane_lengths_m=lengths, **kwargs)
+
+
+class _SumoDetectors:
+    """Each channel's occupancy from SUMO's vehicles (the truth sensor's loops), with each edge's
+    time interpolated inside the step from the vehicle's speed (as SUMO's own induction loops
+    do), so the log is not quantised to the step."""
+
+    def __init__(self, sumo: ModuleType, nema: NemaMap, step_s: float) -> None:
+        self.sumo = sumo
+        self.step_s = step_s
+        self.channels = [(d.channel, d.lane, d.near_m, d.far_m) for d in nema.detectors]
+        self.lane_length = {
+            lane: float(sumo.lane.getLength(lane)) for _, lane, _, _ in self.channels
+        }
+        self._on: dict[int, bool] = {}
+
+    def read(self, t_s: float) -> list[tuple[float, int, bool]]:
+        """The edges in the step that ended at ``t_s``: ``(time, channel, on)``, in time order."""
+        v = self.sumo.vehicle
+        spans: dict[str, list[tuple[float, float, float]]] = {}
+        for lane, length in self.lane_length.items():
+            out = []
+            for vid in self.sumo.lane.getLastStepVehicleIDs(lane):
+                front = length - float(v.getLanePosition(vid))
+                out.append((front, front + float(v.getLength(vid)), float(v.getSpeed(vid))))
+            spans[lane] = out
+        edges = []
+        for ch, lane, near, far in self.channels:
+            inside = [(f, r, sp) for f, r, sp in spans[lane] if f < far and r > near]
+            on = bool(inside)
+            if on == self._on.get(ch, False):
+                continue
+            self._on[ch] = on
+            if on:  # the front that entered furthest back in time: the deepest one in the zone
+                back = max((far - f) / sp if sp > 0 else 0.0 for f, _, sp in inside)
+            else:  # the last rear left the zone at ``near``: the vehicle now just beyond it
+                leaving = [(near - r) / sp for _, r, sp in spans[lane] if r <= near and sp > 0]
+                back = min(leaving) if leaving else 0.0
+            edges.append((t_s - min(max(back, 0.0), self.step_s), ch, on))
+        return sorted(edges)
+
+
+@dataclass
+class ArrivalTruth:
+    """SUMO's truth for the ATSPM cross-check (evaluation only).
+
+    Per approach lane, each vehicle's *arrival* at the stop line as queueing theory counts it:
+    the time it would have reached the stop line undelayed — its crossing time less the time it
+    lost on the lane (SUMO's ``timeLoss`` at the crossing minus at its entry) — judged against
+    the signal its lane showed then. And per green of a phase, whether a vehicle queued at the
+    start of that green was still on the lane when it ended (a cycle failure: the green did not
+    clear the queue it found).
+    """
+
+    lanes: Mapping[str, int]  # lane -> phase
+    arrivals: list[dict[str, Any]] = field(default_factory=list)
+    greens: list[dict[str, Any]] = field(default_factory=list)
+    _seen: dict[str, dict[str, tuple[float, float, float, float, float]]] = field(
+        default_factory=dict
+    )
+    _length: dict[str, float] = field(default_factory=dict)
+    _lane_green: dict[str, list[tuple[float, bool]]] = field(default_factory=dict)
+    _on_lane: dict[str, set[str]] = field(default_factory=dict)
+    _open: dict[int, dict[str, Any]] = field(default_factory=dict)
+
+    def observe(self, sumo: ModuleType, t_s: float) -> None:
+        """The vehicles on the lanes at ``t_s`` (after a step)."""
+        v = sumo.vehicle
+        for lane, phase in self.lanes.items():
+            ids = set(sumo.lane.getLastStepVehicleIDs(lane))
+            seen = self._seen.setdefault(lane, {})
+            length = self._length.setdefault(lane, float(sumo.lane.getLength(lane)))
+            for vid in ids:
+                loss = float(v.getTimeLoss(vid))
+                entry = seen[vid][0] if vid in seen else loss
+                to_go = length - float(v.getLanePosition(vid))
+                seen[vid] = (entry, loss, t_s, to_go, float(v.getSpeed(vid)))
+            for vid in self._on_lane.get(lane, set()) - ids:  # crossed in the last step
+                entry, loss, last_s, to_go, speed = seen.pop(vid)
+                # when, in the step, it crossed: its last distance to go at its last speed
+                crossed = min(last_s + (to_go / speed if speed > 0 else 0.0), t_s)
+                at = crossed - (loss - entry)
+                self.arrivals.append(
+                    {
+                        "t_s": at,
+                        "crossed_s": crossed,
+                        "lane": lane,
+                        "phase": phase,
+                        "green": self._green_at(lane, at),
+                    }
+                )
+            self._on_lane[lane] = ids
+
+    def signal(
+        self,
+        sumo: ModuleType,
+        t_s: float,
+        green: Mapping[str, bool],
+        phase_green: Mapping[int, bool],
+    ) -> None:
+        """The light changed at ``t_s``: per lane whether it shows green, per phase likewise."""
+        for lane in self.lanes:
+            history = self._lane_green.setdefault(lane, [])
+            g = bool(green.get(lane, False))
+            if not history or history[-1][1] != g:
+                history.append((t_s, g))
+        v = sumo.vehicle
+        for phase, is_green in phase_green.items():
+            open_ = self._open.get(phase)
+            if is_green and open_ is None:
+                queued = {
+                    vid
+                    for lane, p in self.lanes.items()
+                    if p == phase
+                    for vid in self._on_lane.get(lane, set())
+                    if float(v.getSpeed(vid)) < _HALTED_MS
+                }
+                self._open[phase] = {"phase": phase, "start_s": t_s, "queued": queued}
+            elif not is_green and open_ is not None:
+                left = {
+                    vid
+                    for lane, p in self.lanes.items()
+                    if p == phase
+                    for vid in self._on_lane.get(lane, set())
+                }
+                self.greens.append(
+                    {
+                        "phase": phase,
+                        "start_s": open_["start_s"],
+                        "end_s": t_s,
+                        "queued": len(open_["queued"]),
+                        "left_behind": len(open_["queued"] & left),
+                    }
+                )
+                del self._open[phase]
+
+    def _green_at(self, lane: str, t_s: float) -> bool:
+        state = False
+        for t, g in self._lane_green.get(lane, []):
+            if t > t_s + 1e-9:
+                break
+            state = g
+        return state
+
+    def summary(self, from_s: float = -math.inf) -> dict[str, Any]:
+        """Per phase: arrivals, the share on green, greens and the share that failed."""
+        out: dict[str, Any] = {}
+        for phase in sorted(set(self.lanes.values())):
+            arr = [a for a in self.arrivals if a["phase"] == phase and a["t_s"] >= from_s]
+            grs = [g for g in self.greens if g["phase"] == phase and g["start_s"] >= from_s]
+            failed = [g for g in grs if g["left_behind"] > 0]
+            out[str(phase)] = {
+                "arrivals": len(arr),
+                "aog": sum(a["green"] for a in arr) / len(arr) if arr else None,
+                "greens": len(grs),
+                "split_failures": len(failed),
+                "split_failure_rate": len(failed) / len(grs) if grs else None,
+            }
+        return out
+
+
+class HiResFeed:
+    """Feeds a :class:`HiResRecorder` from a running junction, and writes the log at the end.
+
+    Args:
+        sumo: the running SUMO.
+        prepared: the junction.
+        nema: its phase and detector map (default: :func:`nema_map_for`).
+        vision: the run's cameras (the detectors are then the cameras' zones), or ``None`` (the
+            truth sensor: SUMO's vehicles over the zones).
+        plan_based: our controller ends greens from a timing plan (fixed, Webster): an early end
+            is a force-off, not a gap-out.
+        sumo_logic: SUMO's own logic runs the light (its terminations from its program).
+        start: the wall-clock time of t = 0 s.
+        truth: also record :class:`ArrivalTruth` (evaluation only).
+    """
+
+    def __init__(
+        self,
+        sumo: ModuleType,
+        prepared: Prepared,
+        *,
+        nema: NemaMap | None = None,
+        vision: VisionLoop | None = None,
+        plan_based: bool = False,
+        sumo_logic: bool = False,
+        start: dt.datetime = DEFAULT_START,
+        device_id: int = 1,
+        truth: bool = True,
+        step_s: float = 0.2,
+    ) -> None:
+        self.sumo = sumo
+        self.step_s = step_s
+        self.prepared = prepared
+        self.nema = nema or nema_map_for(sumo, prepared)
+        self.recorder = HiResRecorder(self.nema, device_id=device_id, start=start)
+        self.plan_based = plan_based
+        self.vision = vision
+        self._sumo_det = None if vision is not None else _SumoDetectors(sumo, self.nema, step_s)
+        if vision is not None:
+            from signalsight.sim.vision_loop import detector_zones
+
+            vision.sensor.add_zones(detector_zones(vision.measured, self.nema.detectors))
+        self._max_dur: dict[str, float] = (
+            _program_max_durations(sumo, prepared) if sumo_logic else {}
+        )
+        self._green_since: dict[str, float] = {}
+        self._shown = ""
+        lanes = {d.lane: d.phase for d in self.nema.detectors}
+        self._lane_speed_ms = {lane: float(sumo.lane.getMaxSpeed(lane)) for lane in lanes}
+        self.truth = ArrivalTruth(lanes) if truth else None
+        self._lane_links = {
+            lane: [i for i, ln in enumerate(prepared.junction.link_lanes) if ln == lane]
+            for lane in lanes
+        }
+
+    def signal(self, t_s: float, links: str, termination: Termination | None = None) -> None:
+        """The light shows ``links`` from ``t_s`` (``termination``: why a green ending now ended;
+        for SUMO's logic it is read off its program)."""
+        if links == self._shown:
+            return
+        if termination is None and self._max_dur and self._shown in self._max_dur:
+            spent = t_s - self._green_since.get(self._shown, t_s)
+            # SUMO switches on a step: within a step of maxDur is at the maximum
+            at_max = spent >= self._max_dur[self._shown] - self.step_s - 1e-6
+            termination = Termination.MAX_OUT if at_max else Termination.GAP_OUT
+        self._green_since[links] = t_s
+        self.recorder.signal(t_s, links, termination)
+        self._shown = links
+        if self.truth is not None:
+            green = {
+                lane: any(i < len(links) and links[i] in GREEN_CHARS for i in idx)
+                for lane, idx in self._lane_links.items()
+            }
+            phase_green = {
+                p: any(i < len(links) and links[i] in GREEN_CHARS for i in self.nema.phase_links(p))
+                for p in self.nema.phases
+            }
+            self.truth.signal(self.sumo, t_s, green, phase_green)
+
+    def termination_of_ours(self, at_max: bool) -> Termination:
+        if at_max:
+            return Termination.MAX_OUT
+        return Termination.FORCE_OFF if self.plan_based else Termination.GAP_OUT
+
+    def after_step(self, t_s: float) -> None:
+        """The detectors' state at ``t_s`` (after SUMO's step), and the truth."""
+        rec = self.recorder
+        if self._sumo_det is not None:
+            for t, channel, on in self._sumo_det.read(t_s):
+                rec.detector(t, channel, on)
+        elif self.vision is not None:
+            for t, channel, on in self.vision.sensor.take_edges():
+                rec.detector(t, channel, on)
+        if self.truth is not None:
+            self.truth.observe(self.sumo, t_s)
+
+    def write(self, path: str | Path, end_s: float) -> Path:
+        """The log at ``path``, and beside it its map (:func:`~signalsight.control.hires.
+        sidecar_path`): the phases, the detector channels, their lanes' speed limits."""
+        self.recorder.finish(end_s)
+        out = write_hires(path, self.recorder.frame())
+        speeds = self._lane_speed_ms
+        write_sidecar(
+            out,
+            self.nema,
+            device_id=self.recorder.device_id,
+            start=self.recorder.start,
+            lane_speed_ms=speeds,
+            source=f"signalsight simulation of {self.prepared.name}",
+        )
+        return out
+
+
+def _program_max_durations(sumo: ModuleType, prepared: Prepared) -> dict[str, float]:
+    """SUMO's program (ours, :data:`~signalsight.sim.programs.PROGRAM_ID`): each green state's
+    longest duration."""
+    from signalsight.sim.programs import PROGRAM_ID
+
+    out: dict[str, float] = {}
+    for logic in sumo.trafficlight.getAllProgramLogics(prepared.tls_id):
+        if logic.programID != PROGRAM_ID:
+            continue
+        for ph in logic.phases:
+            if any(c in GREEN_CHARS for c in ph.state) and "y" not in ph.state:
+                top = ph.maxDur if ph.maxDur > 0 else ph.duration
+                out[ph.state] = max(out.get(ph.state, 0.0), float(top))
+    return out
