@@ -86,6 +86,7 @@ def _root(
 
 def _register_commands() -> None:
     from signalsight.cli import (
+        atspm,
         bench,
         calibrate,
         camera,
@@ -109,6 +110,7 @@ def _register_commands() -> None:
     app.command("count")(count.count_command)
     app.command("compare")(compare.compare_command)
     app.command("serve")(serve.serve)
+    app.command("atspm")(atspm.atspm_command)
     app.command("version")(version)
     evaluate_app.command("detect")(evaluate.evaluate_detect_command)
     evaluate_app.command("count")(evaluate.evaluate_count_command)

@@ -82,6 +82,24 @@ ControllerOption = Annotated[
         "lookahead:inputs=counts (an ablation). Repeatable.",
     ),
 ]
+HiresDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--hires-log",
+        help="Keep each evaluation run's hi-res event log (Indiana enumerations) in this folder, "
+        "<scenario>_<controller>_seed<k>.csv with its map; read one with 'signalsight atspm'.",
+    ),
+]
+Atspm = Annotated[
+    bool,
+    typer.Option(
+        "--atspm/--no-atspm",
+        help="Add arrivals on green and split failures (the atspm package, from each run's "
+        "hi-res log) and SUMO's truth of them to the rows. Default: on when atspm is installed "
+        "(pip install 'signalsight[atspm]').",
+        show_default=False,
+    ),
+]
 
 
 def compare_command(
@@ -98,6 +116,8 @@ def compare_command(
     out: Out = None,
     vision_option: VisionOption = None,
     controller_option: ControllerOption = None,
+    hires_log: HiresDir = None,
+    atspm: Atspm = None,  # type: ignore[assignment]
     quiet: opt.Quiet = False,
     as_json: opt.Json = False,
 ) -> None:
@@ -107,7 +127,7 @@ def compare_command(
     Example: signalsight compare --scenarios paper,four-arm --seeds 10 --out cmp/
     """
     from signalsight.experiments.compare.options import CompareOptions, compare_from_options
-    from signalsight.experiments.compare.report import rich_table
+    from signalsight.experiments.compare.report import atspm_rich_table, rich_table
     from signalsight.provenance import provenance
 
     options = picked(CompareOptions, locals())
@@ -133,6 +153,9 @@ def compare_command(
         return
     console = wide_console(140)
     console.print(rich_table(result))
+    atspm_table = atspm_rich_table(result)
+    if atspm_table is not None:
+        console.print(atspm_table)
     for key, info in result.tuning.items():
         console.print(
             f"tuned {key}: {info['setting']} (score {info['score']:.2f}, "

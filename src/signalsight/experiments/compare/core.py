@@ -167,6 +167,8 @@ def compare(
     progress: Progress | None = None,
     vision: tuple[tuple[str, Any], ...] = (),
     fixed_options: dict[str, tuple[tuple[str, Any], ...]] | None = None,
+    atspm: bool = False,
+    hires_dir: str | None = None,
 ) -> Comparison:
     """Tune, evaluate and summarise (see the package docstring). Controllers that read no
     camera (fixed plans) are evaluated with the truth sensor under ``sensor="vision"`` too:
@@ -213,6 +215,8 @@ def compare(
                     duration_s,
                     "eval",
                     vision if run_sensor == SensorKind.VISION else (),
+                    atspm,
+                    hires_dir,
                 )
                 for s in eval_seeds
             ]
@@ -264,6 +268,7 @@ def _summarise(
             "mean_stops": _mean(got, "mean_stops"),
             "mean_waiting_time_s": _mean(got, "mean_waiting_time_s"),
             "throughput_veh_h": _mean(got, "throughput_veh_h"),
+            **_atspm_means(got),
             "guard_violations": int(sum(r.get("guard_violations", 0) for r in got.values())),
             "service_overrides": int(sum(r.get("service_overrides", 0) for r in got.values())),
             "tuned": best[(scenario, name)][1]["setting"] if (scenario, name) in best else None,
@@ -293,6 +298,19 @@ def _summarise(
                 p_holm=p_adj,
             )
     return [out[(s.name, c)] for s in specs for c in controllers]
+
+
+def _atspm_means(rows: dict[int, dict[str, Any]]) -> dict[str, float | None]:
+    """Arrivals on green and split failures over the seeds (with SUMO's truth of each)."""
+    keys = ("aog", "aog_truth", "split_failure_rate", "split_failure_rate_truth")
+    got = [r["atspm"] for r in rows.values() if isinstance(r.get("atspm"), dict)]
+    if not got:
+        return {}
+    out: dict[str, float | None] = {}
+    for k in keys:
+        xs = [float(g[k]) for g in got if isinstance(g.get(k), (int, float))]
+        out[k] = float(np.mean(xs)) if xs else None
+    return out
 
 
 def _mean(rows: dict[int, dict[str, Any]], key: str) -> float | None:

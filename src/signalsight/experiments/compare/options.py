@@ -30,6 +30,8 @@ class CompareOptions:
     out: Path | None = None
     vision_option: list[str] | None = None
     controller_option: list[str] | None = None
+    hires_log: Path | None = None
+    atspm: bool | None = None  # None: when the atspm package is installed
 
 
 def compare_from_options(
@@ -76,6 +78,13 @@ def compare_from_options(
         workers=o.workers,
     )  # fmt: skip
     specs = parse_scenarios(o.scenarios)
+    atspm = _atspm_wanted(o.atspm)
+    if o.hires_log is not None:
+        if o.hires_log.exists() and not o.hires_log.is_dir():
+            raise ValueError(
+                f"--hires-log expects a folder for one log per run, got file {o.hires_log}"
+            )
+        o.hires_log.mkdir(parents=True, exist_ok=True)
     result = compare(
         specs,
         names,
@@ -91,5 +100,17 @@ def compare_from_options(
         progress=progress,
         vision=vision,
         fixed_options=fixed_options,
+        atspm=atspm,
+        hires_dir=None if o.hires_log is None else str(o.hires_log.resolve()),
     )
     return result, [] if o.out is None else write_outputs(result, o.out)
+
+
+def _atspm_wanted(asked: bool | None) -> bool:
+    """``--atspm`` needs the package; by default it is on where the package is installed."""
+    import importlib.util
+
+    have = importlib.util.find_spec("atspm") is not None
+    if asked and not have:
+        raise ValueError("--atspm needs the atspm package: pip install 'signalsight[atspm]'")
+    return have if asked is None else asked

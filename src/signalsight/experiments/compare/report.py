@@ -12,7 +12,13 @@ from rich.table import Table
 
 from signalsight.experiments.compare.core import Comparison
 
-__all__ = ["markdown_table", "rich_table", "write_outputs"]
+__all__ = [
+    "atspm_markdown_table",
+    "atspm_rich_table",
+    "markdown_table",
+    "rich_table",
+    "write_outputs",
+]
 
 
 def _cell(row: dict[str, Any]) -> str:
@@ -39,6 +45,63 @@ def _grid(c: Comparison) -> tuple[list[str], list[list[str]]]:
             line.append(f"**{text}**" if means.get(k) == best else text)
         body.append(line)
     return ["scenario", *controllers], body
+
+
+def _pct(v: Any) -> str:
+    return "—" if not isinstance(v, (int, float)) else f"{100 * v:.1f}"
+
+
+def _atspm_grid(c: Comparison) -> tuple[list[str], list[list[str]]] | None:
+    """Per scenario and controller: ATSPM's arrivals on green and split failures (% of
+    cycles), each with SUMO's truth in brackets; ``None`` when the rows have none."""
+    if not any(r.get("aog") is not None for r in c.rows):
+        return None
+    controllers = list(dict.fromkeys(r["controller"] for r in c.rows))
+    by = {(r["scenario"], r["controller"]): r for r in c.rows}
+    body = []
+    for s in dict.fromkeys(r["scenario"] for r in c.rows):
+        line = [s]
+        for k in controllers:
+            r = by[(s, k)]
+            line.append(
+                f"{_pct(r.get('aog'))} ({_pct(r.get('aog_truth'))}) / "
+                f"{_pct(r.get('split_failure_rate'))} ({_pct(r.get('split_failure_rate_truth'))})"
+            )
+        body.append(line)
+    return ["scenario", *controllers], body
+
+
+_ATSPM_TITLE = (
+    "ATSPM (the atspm package, from each run's hi-res log), mean over the seeds: arrivals on "
+    "green % / split failures % of cycles, SUMO's truth in brackets; higher AoG and fewer split "
+    "failures are better"
+)
+
+
+def atspm_rich_table(c: Comparison) -> Table | None:
+    grid = _atspm_grid(c)
+    if grid is None:
+        return None
+    header, body = grid
+    t = Table(title=_ATSPM_TITLE, title_justify="left")
+    for i, h in enumerate(header):
+        t.add_column(h, justify="left" if i == 0 else "right")
+    for line in body:
+        t.add_row(*line)
+    return t
+
+
+def atspm_markdown_table(c: Comparison) -> str | None:
+    grid = _atspm_grid(c)
+    if grid is None:
+        return None
+    header, body = grid
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|",
+    ]
+    lines += ["| " + " | ".join(line) + " |" for line in body]
+    return "\n".join(lines)
 
 
 def rich_table(c: Comparison) -> Table:

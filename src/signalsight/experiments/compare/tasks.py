@@ -41,6 +41,11 @@ class Task:
         phase: ``tune`` or ``eval`` (for reports only; not part of the key).
         vision: :class:`~signalsight.vision.sensor.VisionConfig` fields as pairs (condition,
             miss_rate, latency_s, ...), for vision runs.
+        atspm: write the run's hi-res log and put its ATSPM measures (arrivals on green, split
+            failures, by the ``atspm`` package) and SUMO's truth of them in the row.
+        hires_dir: keep that log here (``<scenario>_<controller>_seed<k>.csv``, with its map);
+            ``None``: in a temporary folder. Not part of the key: where a log goes does not
+            change the run.
     """
 
     spec: ScenarioSpec
@@ -52,6 +57,8 @@ class Task:
     duration_s: float = 900.0
     phase: str = "eval"
     vision: tuple[tuple[str, Any], ...] = ()
+    atspm: bool = False
+    hires_dir: str | None = None
 
     def key(self) -> str:
         body = {
@@ -66,6 +73,8 @@ class Task:
         }
         if self.vision and self.sensor == SensorKind.VISION:
             body["vision"] = [list(p) for p in self.vision]
+        if self.atspm:
+            body["atspm"] = True
         text = json.dumps(body, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
@@ -145,12 +154,35 @@ def _run(task: Task) -> dict[str, Any]:
             vision=VisionConfig(**dict(task.vision)),
             drivers=task.spec.drivers,
             controller_options=task.options,
+            hires_log=_hires_path(task, Path(tmp)) if task.atspm or task.hires_dir else None,
         )
         network = _ring_network() if task.spec.is_ring else None
         result = run(scenario, config, network=network, workdir=Path(tmp) / "run")
         if task.spec.is_ring:
-            return _summary(row_for(group, result), "ring")
-        return _summary(net_row(result), "net")
+            row = _summary(row_for(group, result), "ring")
+        else:
+            row = _summary(net_row(result), "net")
+        if task.atspm and result.hires is not None:
+            row.update(atspm_row(result.hires))
+        return row
+
+
+def _hires_path(task: Task, tmp: Path) -> str:
+    folder = Path(task.hires_dir) if task.hires_dir else tmp / "hires"
+    name = "".join(c if c.isalnum() or c in "-_." else "-" for c in task.spec.name)
+    return str(folder / f"{name}_{task.controller}_seed{task.seed}.csv")
+
+
+def atspm_row(hires: dict[str, Any]) -> dict[str, Any]:
+    """A run's ATSPM headline (by the ``atspm`` package, from its hi-res log) and SUMO's truth
+    of the same: arrivals on green over every phase's advance actuations (truth: every
+    vehicle's undelayed stop-line arrival), split failures over every phase's cycles (truth:
+    greens that left a vehicle they found queued)."""
+    from signalsight.experiments.atspm_measures import compute, cross_check
+
+    measured = compute(hires["log"])
+    check = cross_check(measured, hires.get("truth") or {})
+    return {"atspm": check}
 
 
 class Store:
