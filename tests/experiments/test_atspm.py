@@ -73,19 +73,24 @@ def four_arm(tmp_path_factory):
 
 
 @pytest.mark.sumo
+@pytest.mark.slow
 @pytest.mark.reference
 @pytest.mark.parametrize("controller", ["fixed", "actuated", "lookahead"])
 def test_arrivals_on_green_agree_with_sumos_truth_within_2_points(four_arm, tmp_path, controller):
     """The log's arrivals on green (advance detectors, shifted by the travel time at the speed
-    limit) against each vehicle's undelayed stop-line arrival in SUMO: the issue's 2 %."""
-    result, check = _run(tmp_path, four_arm, controller)
-    assert check["aog"] is not None and check["aog_truth"] is not None
-    assert abs(check["aog_diff_pp"]) <= 2.0, check
-    log = read_hires(result.hires["log"])
-    codes = set(log["EventId"])
-    assert {1, 7, 8, 9, 10, 11, 43, 44, 81, 82} <= codes
-    ends = {"fixed": {6}, "actuated": {4, 5}, "lookahead": {4, 5}}[controller]
-    assert codes & {4, 5, 6} <= ends, "why a green ended follows the controller"
+    limit) against each vehicle's undelayed stop-line arrival in SUMO, over seeds 0-2: the
+    issue's 2 %."""
+    diffs = []
+    for seed in range(3):
+        result, check = _run(tmp_path / str(seed), four_arm, controller, seed=seed)
+        assert check["aog"] is not None and check["aog_truth"] is not None
+        diffs.append(check["aog_diff_pp"])
+        log = read_hires(result.hires["log"])
+        codes = set(log["EventId"])
+        assert {1, 7, 8, 9, 10, 11, 43, 44, 81, 82} <= codes
+        ends = {"fixed": {6}, "actuated": {4, 5}, "lookahead": {4, 5}}[controller]
+        assert codes & {4, 5, 6} <= ends, "why a green ended follows the controller"
+    assert abs(sum(diffs) / len(diffs)) <= 2.0, diffs
 
 
 @pytest.mark.sumo

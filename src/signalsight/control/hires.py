@@ -40,6 +40,7 @@ __all__ = [
     "HiResRecorder",
     "NemaMap",
     "Termination",
+    "phase_colour",
     "read_hires",
     "read_sidecar",
     "sidecar_path",
@@ -348,7 +349,7 @@ class NemaMap:
         return cls(tuple(stage_phases), tuple(link_phase), rings, barriers, tuple(detectors), red)
 
 
-def _phase_colour(links: str, idx: Sequence[int]) -> str:
+def phase_colour(links: str, idx: Sequence[int]) -> str:
     """``G`` if any link of the phase shows green, ``y`` if any amber, else ``r``."""
     chars = {links[i] for i in idx if i < len(links)}
     if chars & GREEN_CHARS:
@@ -416,7 +417,7 @@ class HiResRecorder:
         (a force-off when not said)."""
         self._check_time(t_s, "signal")
         self._close_red_clearances(t_s)
-        colours = {p: _phase_colour(links, idx) for p, idx in self._links.items()}
+        colours = {p: phase_colour(links, idx) for p, idx in self._links.items()}
         starting = [p for p in self.nema.phases if colours[p] == "G" and self._colour.get(p) != "G"]
         if starting:
             self._close_red_clearances(t_s, all_=True)

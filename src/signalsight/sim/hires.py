@@ -31,6 +31,7 @@ from signalsight.control.hires import (
     HiResRecorder,
     NemaMap,
     Termination,
+    phase_colour,
     write_hires,
     write_sidecar,
 )
@@ -99,9 +100,11 @@ class ArrivalTruth:
     Per approach lane, each vehicle's *arrival* at the stop line as queueing theory counts it:
     the time it would have reached the stop line undelayed — its crossing time less the time it
     lost on the lane (SUMO's ``timeLoss`` at the crossing minus at its entry) — judged against
-    the signal its lane showed then. And per green of a phase, whether a vehicle queued at the
-    start of that green was still on the lane when it ended (a cycle failure: the green did not
-    clear the queue it found).
+    the signal its lane showed then. And per green of a phase, the queue it left: the vehicles
+    that had arrived (undelayed) before it ended and had still not crossed when its yellow ended
+    (a *split failure* when there is one, what ``atspm``'s occupancies stand for: demand the green
+    did not serve), and the vehicles halted when it began that were still on the lane when it
+    ended (a *cycle failure*, the stricter sense: the green did not clear the queue it found).
     """
 
     lanes: Mapping[str, int]  # lane -> phase
@@ -148,16 +151,23 @@ class ArrivalTruth:
         sumo: ModuleType,
         t_s: float,
         green: Mapping[str, bool],
-        phase_green: Mapping[int, bool],
+        phase_colour: Mapping[int, str],
     ) -> None:
-        """The light changed at ``t_s``: per lane whether it shows green, per phase likewise."""
+        """The light changed at ``t_s``: per lane whether it shows green, per phase its colour
+        (``G``, ``y``, ``r``)."""
         for lane in self.lanes:
             history = self._lane_green.setdefault(lane, [])
             g = bool(green.get(lane, False))
             if not history or history[-1][1] != g:
                 history.append((t_s, g))
         v = sumo.vehicle
-        for phase, is_green in phase_green.items():
+        for phase, colour in phase_colour.items():
+            is_green = colour == "G"
+            if colour == "r":
+                for g in reversed(self.greens):
+                    if g["phase"] == phase:
+                        g.setdefault("red_s", t_s)
+                        break
             open_ = self._open.get(phase)
             if is_green and open_ is None:
                 queued = {
@@ -194,19 +204,31 @@ class ArrivalTruth:
             state = g
         return state
 
+    @staticmethod
+    def _residual(green: Mapping[str, Any], arrivals: list[dict[str, Any]]) -> int:
+        """Vehicles that had arrived (undelayed) before the green ended and were still short of
+        the stop line when its yellow ended: the queue the green left."""
+        red = green.get("red_s")
+        if red is None:
+            return 0
+        return sum(1 for a in arrivals if a["t_s"] < green["end_s"] and a["crossed_s"] > red)
+
     def summary(self, from_s: float = -math.inf) -> dict[str, Any]:
         """Per phase: arrivals, the share on green, greens and the share that failed."""
         out: dict[str, Any] = {}
         for phase in sorted(set(self.lanes.values())):
             arr = [a for a in self.arrivals if a["phase"] == phase and a["t_s"] >= from_s]
             grs = [g for g in self.greens if g["phase"] == phase and g["start_s"] >= from_s]
-            failed = [g for g in grs if g["left_behind"] > 0]
+            failed = [g for g in grs if self._residual(g, arr) > 0]
+            strict = [g for g in grs if g["left_behind"] > 0]
             out[str(phase)] = {
                 "arrivals": len(arr),
                 "aog": sum(a["green"] for a in arr) / len(arr) if arr else None,
                 "greens": len(grs),
                 "split_failures": len(failed),
                 "split_failure_rate": len(failed) / len(grs) if grs else None,
+                "cycle_failures": len(strict),
+                "cycle_failure_rate": len(strict) / len(grs) if grs else None,
             }
         return out
 
@@ -284,11 +306,8 @@ class HiResFeed:
                 lane: any(i < len(links) and links[i] in GREEN_CHARS for i in idx)
                 for lane, idx in self._lane_links.items()
             }
-            phase_green = {
-                p: any(i < len(links) and links[i] in GREEN_CHARS for i in self.nema.phase_links(p))
-                for p in self.nema.phases
-            }
-            self.truth.signal(self.sumo, t_s, green, phase_green)
+            colours = {p: phase_colour(links, self.nema.phase_links(p)) for p in self.nema.phases}
+            self.truth.signal(self.sumo, t_s, green, colours)
 
     def termination_of_ours(self, at_max: bool) -> Termination:
         if at_max:
