@@ -27,6 +27,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from signalsight.control.hires import (
+    DEFAULT_ADVANCE_M,
     DEFAULT_START,
     HiResRecorder,
     NemaMap,
@@ -239,7 +240,8 @@ class HiResFeed:
     Args:
         sumo: the running SUMO.
         prepared: the junction.
-        nema: its phase and detector map (default: :func:`nema_map_for`).
+        nema: its phase and detector map (default: :func:`nema_map_for`, with the advance zones
+            half way along the cameras' view under the vision sensor).
         vision: the run's cameras (the detectors are then the cameras' zones), or ``None`` (the
             truth sensor: SUMO's vehicles over the zones).
         plan_based: our controller ends greens from a timing plan (fixed, Webster): an early end
@@ -266,7 +268,14 @@ class HiResFeed:
         self.sumo = sumo
         self.step_s = step_s
         self.prepared = prepared
-        self.nema = nema or nema_map_for(sumo, prepared)
+        if nema is None:
+            # a camera sees VIEW_M of each approach and boxes far away are small: the advance
+            # zone goes half way out, not at the loops' distance
+            from signalsight.sim.setup import VIEW_M
+
+            advance = None if vision is None else min(DEFAULT_ADVANCE_M, VIEW_M / 2)
+            nema = nema_map_for(sumo, prepared, advance)
+        self.nema = nema
         self.recorder = HiResRecorder(self.nema, device_id=device_id, start=start)
         self.plan_based = plan_based
         self.vision = vision
