@@ -48,6 +48,12 @@ Travel = Annotated[
     ),
 ]
 Label = Annotated[str, typer.Option("--label", help="A title for the figures.")]
+Phases = Annotated[
+    str | None,
+    typer.Option(
+        "--phases", help="Draw only these phases in the figures, e.g. 2,6 (default: all)."
+    ),
+]
 
 
 def atspm_command(
@@ -57,6 +63,7 @@ def atspm_command(
     bin_min: Bin = 15,
     travel: Travel = None,
     label: Label = "",
+    phases: Phases = None,
     as_json: opt.Json = False,
 ) -> None:
     """ATSPM measures of a hi-res event log, computed by the atspm package (pip install
@@ -68,11 +75,13 @@ def atspm_command(
     --hires-log run.csv; signalsight atspm run.csv --out atspm/ --json
     """
     from signalsight.experiments.atspm_measures import AtspmOptions, compute, write_outputs
+    from signalsight.experiments.parsing import parse_ints
     from signalsight.provenance import provenance
 
+    drawn = None if phases is None else parse_ints(phases, "--phases")
     result = compute(log, AtspmOptions(bin_min=bin_min, travel_s=travel), detectors=detectors)
     if out is not None:
-        for path in write_outputs(result, out, label=label or log.stem):
+        for path in write_outputs(result, out, label=label or log.stem, phases=drawn):
             err.print(f"wrote {path}")
     if as_json:
         print_json({**result.to_dict(), "provenance": provenance()})

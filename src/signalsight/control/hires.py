@@ -19,7 +19,7 @@ from __future__ import annotations
 import csv
 import datetime as dt
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
 from pathlib import Path
@@ -156,6 +156,8 @@ class NemaMap:
         barriers: the phases of each barrier group (concurrency groups), in order.
         detectors: the detector channels.
         red_clearance_s: phase → its red clearance (the all-red after its stage).
+        protected: the links some stage shows protected (``G``): their permitted ``g`` is not
+            their phase's green (:func:`phase_colour`).
     """
 
     stage_phases: tuple[tuple[int, ...], ...]
@@ -164,6 +166,7 @@ class NemaMap:
     barriers: tuple[frozenset[int], ...]
     detectors: tuple[DetectorChannel, ...] = ()
     red_clearance_s: Mapping[int, float] = field(default_factory=dict)
+    protected: frozenset[int] = frozenset()
 
     def __post_init__(self) -> None:
         phases = {p for ps in self.stage_phases for p in ps}
@@ -224,6 +227,7 @@ class NemaMap:
             "rings": {str(p): r for p, r in sorted(self.rings.items())},
             "barriers": [sorted(b) for b in self.barriers],
             "red_clearance_s": {str(p): s for p, s in sorted(self.red_clearance_s.items())},
+            "protected": sorted(self.protected),
             "detectors": [
                 {
                     "channel": d.channel,
@@ -346,12 +350,31 @@ class NemaMap:
                 detectors.append(
                     DetectorChannel(2 * i + 2, lane, phase, "Advance", near_adv, far_adv)
                 )
-        return cls(tuple(stage_phases), tuple(link_phase), rings, barriers, tuple(detectors), red)
+        protected = frozenset(
+            i for st in junction.stages for i, c in enumerate(st.green) if c == "G"
+        )
+        return cls(
+            tuple(stage_phases),
+            tuple(link_phase),
+            rings,
+            barriers,
+            tuple(detectors),
+            red,
+            protected,
+        )
 
 
-def phase_colour(links: str, idx: Sequence[int]) -> str:
-    """``G`` if any link of the phase shows green, ``y`` if any amber, else ``r``."""
-    chars = {links[i] for i in idx if i < len(links)}
+def phase_colour(links: str, idx: Sequence[int], protected: Collection[int] = ()) -> str:
+    """``G`` if a link of the phase shows green, ``y`` if one shows amber, else ``r``.
+
+    A link that some stage protects (``protected``) is green for its phase only while protected:
+    a protected-permitted left's permitted time (``g``) is not its phase's green, as a NEMA
+    controller shows it on an overlap, not on the phase.
+
+    >>> phase_colour("gGr", [0], protected={0}), phase_colour("gGr", [0]), phase_colour("yr", [0])
+    ('r', 'G', 'y')
+    """
+    chars = {links[i] for i in idx if i < len(links) and (links[i] != "g" or i not in protected)}
     if chars & GREEN_CHARS:
         return "G"
     if chars & set("yYuo"):
@@ -417,7 +440,8 @@ class HiResRecorder:
         (a force-off when not said)."""
         self._check_time(t_s, "signal")
         self._close_red_clearances(t_s)
-        colours = {p: phase_colour(links, idx) for p, idx in self._links.items()}
+        protected = self.nema.protected
+        colours = {p: phase_colour(links, idx, protected) for p, idx in self._links.items()}
         starting = [p for p in self.nema.phases if colours[p] == "G" and self._colour.get(p) != "G"]
         if starting:
             self._close_red_clearances(t_s, all_=True)

@@ -292,9 +292,10 @@ def _summary(tables: Mapping[str, pd.DataFrame], raw: pd.DataFrame) -> dict[str,
 
 def cross_check(result: AtspmResult, truth: Mapping[str, Any]) -> dict[str, Any]:
     """``atspm``'s arrivals on green and split failures against SUMO's truth of the same run
-    (:class:`~signalsight.sim.hires.ArrivalTruth`), per phase and over all phases: arrivals on
-    green weighted by actuations (truth: by arrivals), split failures over cycles (truth: over
-    greens). Differences are in percentage points."""
+    (:class:`~signalsight.sim.hires.ArrivalTruth`), per phase and over the phases both measure
+    (``atspm`` reports nothing for a phase that never turned green): arrivals on green weighted
+    by actuations (truth: by arrivals), split failures over cycles (truth: over greens).
+    Differences are in percentage points."""
     phases: dict[str, Any] = {}
     sums = {
         "act": 0.0,
@@ -319,16 +320,17 @@ def cross_check(result: AtspmResult, truth: Mapping[str, Any]) -> dict[str, Any]
                 None if row[a] is None or row[b] is None else round(100 * (row[a] - row[b]), 2)
             )
         phases[phase] = row
-        if m.get("aog") is not None:
+        # over the phases both sides measure: atspm reports none for a phase never served
+        if m.get("aog") is not None and t.get("aog") is not None:
             sums["act"] += m["advance_actuations"]
             sums["act_g"] += m["aog"] * m["advance_actuations"]
-        if t.get("aog") is not None:
             sums["arr"] += t["arrivals"]
             sums["arr_g"] += t["aog"] * t["arrivals"]
-        sums["cyc"] += m.get("cycles", 0)
-        sums["sf"] += m.get("split_failures", 0)
-        sums["gr"] += t.get("greens", 0)
-        sums["tsf"] += t.get("split_failures", 0)
+        if m.get("split_failure_rate") is not None and t.get("split_failure_rate") is not None:
+            sums["cyc"] += m["cycles"]
+            sums["sf"] += m["split_failures"]
+            sums["gr"] += t["greens"]
+            sums["tsf"] += t["split_failures"]
     aog = sums["act_g"] / sums["act"] if sums["act"] else None
     aog_t = sums["arr_g"] / sums["arr"] if sums["arr"] else None
     sfr = sums["sf"] / sums["cyc"] if sums["cyc"] else None
@@ -470,7 +472,12 @@ def draw_split_monitor(
     return out
 
 
-def write_outputs(result: AtspmResult, out_dir: str | Path, label: str = "") -> list[Path]:
+def write_outputs(
+    result: AtspmResult,
+    out_dir: str | Path,
+    label: str = "",
+    phases: Sequence[int] | None = None,
+) -> list[Path]:
     """``atspm``'s tables as CSV, the summary as JSON, and the two figures, into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -480,8 +487,14 @@ def write_outputs(result: AtspmResult, out_dir: str | Path, label: str = "") -> 
             p = out / f"{name}.csv"
             df.to_csv(p, index=False)
             written.append(p)
-    written.append(draw_pcd(result, out / "pcd.png", label=label))
-    written.append(draw_split_monitor(result, out / "split_monitor.png", label=label))
+    known = set(_phases(result.raw))
+    unknown = sorted(set(phases or ()) - known)
+    if unknown:
+        raise ValueError(
+            f"--phases {unknown} have no greens in the log: expected some of {sorted(known)}"
+        )
+    written.append(draw_pcd(result, out / "pcd.png", phases, label=label))
+    written.append(draw_split_monitor(result, out / "split_monitor.png", phases, label=label))
     result.written = [*written, out / "atspm.json"]
     (out / "atspm.json").write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
     return result.written

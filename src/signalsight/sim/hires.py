@@ -312,10 +312,14 @@ class HiResFeed:
         self._shown = links
         if self.truth is not None:
             green = {
-                lane: any(i < len(links) and links[i] in GREEN_CHARS for i in idx)
+                lane: phase_colour(links, idx, self.nema.protected) == "G"
                 for lane, idx in self._lane_links.items()
             }
-            colours = {p: phase_colour(links, self.nema.phase_links(p)) for p in self.nema.phases}
+            protected = self.nema.protected
+            colours = {
+                p: phase_colour(links, self.nema.phase_links(p), protected)
+                for p in self.nema.phases
+            }
             self.truth.signal(self.sumo, t_s, green, colours)
 
     def termination_of_ours(self, at_max: bool) -> Termination:
