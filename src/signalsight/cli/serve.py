@@ -55,6 +55,32 @@ Duration = Annotated[
     float | None, typer.Option(help="Simulated sites: stop after this much control time (s).")
 ]
 Burst = Annotated[int, typer.Option(min=1, help="Writes allowed at once per token.")]
+Head = Annotated[
+    str | None,
+    typer.Option(
+        "--head",
+        help="What shows the lights at a camera site: dry-run (records what it would switch) or "
+        "ntcip (drives an NTCIP 1202 actuated controller: hold, force-off, omit and vehicle "
+        "call per phase; reads its phase status back). Default: the config's [head].kind.",
+    ),
+]
+Target = Annotated[
+    str | None,
+    typer.Option(
+        "--target",
+        metavar="HOST:PORT",
+        help="--head ntcip: the controller's SNMP address (UDP, e.g. 10.0.0.5:161).",
+    ),
+]
+CommunityFile = Annotated[
+    Path | None,
+    typer.Option(
+        "--community-file",
+        help="--head ntcip: a file holding the SNMPv2c community with write access, one line "
+        "(chmod 600). The controller runs its own timing when signalsight stops talking "
+        "([head].backup_time_s, default 5 s).",
+    ),
+]
 
 
 def serve(
@@ -68,12 +94,18 @@ def serve(
     interval: Interval = None,
     duration: Duration = None,
     burst: Burst = 5,
+    head: Head = None,
+    target: Target = None,
+    community_file: CommunityFile = None,
 ) -> None:
     """Run a junction live: cameras in, timing plans out, an API and a dashboard.
 
     Example: signalsight serve --demo --speed 2  (then open http://127.0.0.1:8000/)
 
     Example: SIGNALSIGHT_TOKEN=$(cat secret) signalsight serve --config intersection.toml
+
+    Example: signalsight serve --config cameras.toml --head ntcip --target 10.0.0.5:161
+    --community-file community.txt  (docs/ntcip.md)
     """
     from signalsight.serve.launch import serve_junction
 
@@ -88,5 +120,8 @@ def serve(
         interval=interval,
         duration=duration,
         burst=burst,
+        head=head,
+        target=target,
+        community_file=community_file,
         on_start=lambda line: print(line, file=sys.stderr, flush=True),
     )

@@ -12,7 +12,9 @@ Two kinds of site, one file format (see ``examples/serve/*.toml``):
   each lane it counts: its sectors in pixels, or its lane in the calibration
   (``calibrated = "north_0"``), which also gives the lane's queue zone and ruler (the approach
   view the controllers that read queues need). The signal head is the dry-run head
-  (:mod:`signalsight.control.heads`).
+  (:mod:`signalsight.control.heads`), or an NTCIP 1202 controller in the cabinet (``[head]
+  kind = "ntcip"``, ``target = "HOST:PORT"``, ``community_file = "F"``; see
+  :mod:`signalsight.control.ntcip`).
 
 Every error names the table and key and says what was expected and what came.
 """
@@ -20,11 +22,12 @@ Every error names the table and key and says what was expected and what came.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from signalsight.control.junction import Junction
+from signalsight.control.ntcip import NtcipSettings, parse_target, read_community
 from signalsight.control.timing import TimingRules
 from signalsight.serve.camera_config import (
     CameraConfig,
@@ -42,9 +45,11 @@ __all__ = [
     "SumoSite",
     "demo_config",
     "load_config",
+    "with_head",
 ]
 
-HEADS = ("sumo", "dry-run")
+HEADS = ("sumo", "dry-run", "ntcip")
+_NTCIP_KEYS = {"target", "community_file", "backup_time_s", "timeout_s", "lag_s"}
 _TOP_KEYS = {
     "name",
     "interval_s",
@@ -84,6 +89,7 @@ class ServeConfig:
     controller_options: tuple[tuple[str, object], ...] = ()
     qmax_veh_h: float = 1679.0
     head: str = "sumo"
+    ntcip: NtcipSettings | None = None  # the controller behind the "ntcip" head
     vision: dict[str, Any] = field(default_factory=dict)
     cameras: tuple[CameraConfig, ...] = ()
     interval_s: float = 60.0
@@ -141,11 +147,13 @@ def config_from_mapping(
     )
     head_table = _table(_where(source, "[head]"), data.get("head", {}))
     sumo_table = data.get("sumo")
+    _unknown(f"{source}: [head]", head_table, {"kind"} | _NTCIP_KEYS)
     head = head_table.get("kind", "sumo" if sumo_table is not None else "dry-run")
     if head not in HEADS:
         raise ConfigError(
             f"{source}: [head].kind: expected one of {', '.join(HEADS)}, got {head!r}"
         )
+    ntcip = _ntcip(base, source, head, head_table)
     greens = timing.get("fixed_greens_s")
     fixed = None
     if greens is not None:
@@ -160,6 +168,7 @@ def config_from_mapping(
         controller_options=tuple(options.items()),
         qmax_veh_h=qmax,
         head=head,
+        ntcip=ntcip,
         vision=dict(vision),
         interval_s=interval_s,
         step_s=step_s,
@@ -182,7 +191,8 @@ def config_from_mapping(
         return ServeConfig(sumo=site, rules=rules, **common)
     if head == "sumo":
         raise ConfigError(
-            f"{source}: [head].kind 'sumo' needs a [sumo] site; real cameras use 'dry-run'"
+            f"{source}: [head].kind 'sumo' needs a [sumo] site; real cameras use 'dry-run' or "
+            "'ntcip'"
         )
     jt = data.get("junction")
     if jt is None:
@@ -239,6 +249,111 @@ def config_from_mapping(
     if lacking is not None:
         raise ConfigError(f"{source}: [controller].name: {lacking}")
     return ServeConfig(junction=junction, rules=rules, cameras=cameras, **common)
+
+
+def _ntcip(base: Path, source: str, head: str, table: dict[str, Any]) -> NtcipSettings | None:
+    """The ``[head]`` table's NTCIP settings (``None`` for another head)."""
+    given = sorted(set(table) & _NTCIP_KEYS)
+    if head != "ntcip":
+        if given:
+            raise ConfigError(
+                f"{source}: [head]: {', '.join(given)} go with kind = 'ntcip', got kind {head!r}"
+            )
+        return None
+    where = f"{source}: [head]"
+    for key in ("target", "community_file"):
+        if key not in table:
+            raise ConfigError(
+                f"{where}.{key}: kind 'ntcip' needs target = 'HOST:PORT' and community_file = "
+                "'FILE' (the SNMP community, one line)"
+            )
+    return _ntcip_settings(
+        where,
+        table["target"],
+        _rel(base, table["community_file"], f"{where}.community_file"),
+        backup_time_s=table.get("backup_time_s", 5),
+        timeout_s=table.get("timeout_s", 0.5),
+        lag_s=table.get("lag_s", 0.5),
+    )
+
+
+def _ntcip_settings(
+    where: str,
+    target: Any,
+    community_file: Path,
+    *,
+    backup_time_s: Any = 5,
+    timeout_s: Any = 0.5,
+    lag_s: Any = 0.5,
+) -> NtcipSettings:
+    """Checked NTCIP settings; each error one line naming ``where``."""
+    if not isinstance(target, str):
+        raise ConfigError(f"{where}.target: expected 'HOST:PORT', got {target!r}")
+    try:
+        parsed = parse_target(target)
+        community = read_community(community_file)
+    except ValueError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    if isinstance(backup_time_s, bool) or not isinstance(backup_time_s, int):
+        raise ConfigError(
+            f"{where}.backup_time_s: expected whole seconds 1 … 65535, got {backup_time_s!r}"
+        )
+    try:
+        return NtcipSettings(
+            parsed,
+            community,
+            backup_time_s=backup_time_s,
+            timeout_s=_number(f"{where}.timeout_s", timeout_s),
+            lag_s=_number(f"{where}.lag_s", lag_s, strict=False),
+        )
+    except ValueError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def with_head(
+    config: ServeConfig,
+    kind: str | None = None,
+    *,
+    target: str | None = None,
+    community_file: Path | None = None,
+) -> ServeConfig:
+    """``config`` with the command line's ``--head`` / ``--target`` / ``--community-file``
+    (each one given replaces the configuration's)."""
+    if kind is None and target is None and community_file is None:
+        return config
+    kind = kind or ("ntcip" if config.ntcip is not None or target else config.head)
+    if kind not in HEADS:
+        raise ConfigError(f"--head: expected one of {', '.join(HEADS)}, got {kind!r}")
+    if config.simulated and kind != "sumo":
+        raise ConfigError(
+            f"--head {kind}: a simulated site (--demo or [sumo]) is driven through SUMO; "
+            "the dry-run and NTCIP heads need --config with a [junction] and its cameras"
+        )
+    if not config.simulated and kind == "sumo":
+        raise ConfigError("--head sumo needs a [sumo] site; real cameras use dry-run or ntcip")
+    if kind != "ntcip":
+        if target is not None or community_file is not None:
+            raise ConfigError(f"--target and --community-file go with --head ntcip, got {kind}")
+        return replace(config, head=kind, ntcip=None)
+    old = config.ntcip
+    try:
+        parsed = parse_target(target) if target is not None else None
+        community = read_community(community_file) if community_file is not None else None
+    except ValueError as exc:
+        raise ConfigError(f"--head ntcip: {exc}") from None
+    parsed = parsed or (old.target if old is not None else None)
+    community = community or (old.community if old is not None else None)
+    if parsed is None:
+        raise ConfigError("--head ntcip: expected --target HOST:PORT (or [head].target)")
+    if community is None:
+        raise ConfigError(
+            "--head ntcip: expected --community-file FILE (the SNMP community on one line, or "
+            "[head].community_file)"
+        )
+    settings = old or NtcipSettings(parsed, community)  # the table's other settings, or defaults
+    return replace(
+        config, head="ntcip", ntcip=replace(settings, target=parsed, community=community)
+    )
 
 
 def _check_controller(source: str, name: Any, options: dict[str, Any]) -> None:

@@ -24,10 +24,14 @@ def serve_junction(
     interval: float | None = None,
     duration: float | None = None,
     burst: int = 5,
+    head: str | None = None,
+    target: str | None = None,
+    community_file: Path | None = None,
     on_start: Callable[[str], None] | None = None,
 ) -> None:
     """Run the junction of ``config`` (or the demo) and serve its API on ``host:port`` until
-    the server stops; ``on_start(line)`` says what runs, once it runs.
+    the server stops; ``on_start(line)`` says what runs, once it runs. ``head``, ``target``,
+    ``community_file``: the signal head instead of the configuration's (``--head ntcip``).
 
     Raises:
         ValueError: both or neither of ``config`` and ``demo``, a bad token, configuration,
@@ -36,7 +40,7 @@ def serve_junction(
     import uvicorn
 
     from signalsight.serve.api import RateLimit, create_app
-    from signalsight.serve.config import demo_config, load_config
+    from signalsight.serve.config import demo_config, load_config, with_head
     from signalsight.serve.engine import LiveJunction
     from signalsight.serve.store import SqliteStore
     from signalsight.serve.tokens import load_tokens
@@ -45,6 +49,7 @@ def serve_junction(
         raise ValueError("expected exactly one of --config FILE or --demo")
     tokens = load_tokens(token_file)
     cfg = demo_config() if demo or config is None else load_config(config)
+    cfg = with_head(cfg, head, target=target, community_file=community_file)
     if interval is not None:
         if not interval > 0:
             raise ValueError(f"--interval must be > 0 s, got {interval}")
@@ -57,6 +62,8 @@ def serve_junction(
     workdir = Path(tempfile.mkdtemp(prefix="signalsight-serve-"))
     engine = LiveJunction(cfg, store, workdir=workdir, speed=speed)
     app = create_app(engine, tokens=tokens, rate=RateLimit(burst=burst))
+    if cfg.head == "ntcip":
+        engine.open()  # a cabinet that does not answer is one line here, before serving
     engine.start()
     if on_start is not None:
         writes = "writes enabled" if tokens.writes_enabled else "read-only (no token)"

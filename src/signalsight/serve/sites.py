@@ -5,7 +5,9 @@
   synthetic cameras and the vision sensor), one tick per simulation step;
 * :class:`CameraSite` — real cameras: a reader thread per camera (a video file paced at its own
   frame rate, or a stream), the same pipeline, vision sensor, health monitor, sequencer and guard,
-  and the dry-run head. A calibrated camera's lanes get the queue zones and rulers the
+  and the dry-run head, or an NTCIP 1202 controller in the cabinet
+  (:class:`~signalsight.control.ntcip.NtcipSignalHead`: the guard checks what it reads back
+  every tick). A calibrated camera's lanes get the queue zones and rulers the
   simulation's cameras get (``sim.vision_loop.build_vision``), so the controllers that read
   queues and approaching vehicles see them, and its picture the calibration's overlay.
 
@@ -32,6 +34,7 @@ from signalsight.control.guard import GuardConfig
 from signalsight.control.heads import DryRunSignalHead
 from signalsight.control.health import CheckedMeasurements, HealthConfig, HealthMonitor
 from signalsight.control.junction import Junction
+from signalsight.control.ntcip import NtcipSignalHead, supervise
 from signalsight.control.signal import SignalSequencer
 from signalsight.control.watchdog import WatchedController
 from signalsight.serve.camera_config import CameraConfig, missing_camera_input
@@ -269,7 +272,7 @@ class SimulatedSite(_SiteBase):
 
 
 class CameraSite(_SiteBase):
-    """Real cameras at a junction with the dry-run head."""
+    """Real cameras at a junction with the dry-run head or the NTCIP head."""
 
     kind = "cameras"
 
@@ -318,7 +321,13 @@ class CameraSite(_SiteBase):
         self.sensor = sensor
         self.timed = FrameTimes(sensor, lane_camera)
         self.lanes = sensor.lanes
-        self.head = DryRunSignalHead(log=events)
+        self.head: DryRunSignalHead | NtcipSignalHead = _make_head(config, self.junction, events)
+        if isinstance(self.head, NtcipSignalHead) and speed != 1:
+            log.warning(
+                "the NTCIP head drives a cabinet that times on its own clock: at --speed %g the "
+                "read-back will not keep step with the control clock (the guard faults)",
+                speed,
+            )
         self.sequencer = SignalSequencer(
             self.head,
             rules,
@@ -354,7 +363,10 @@ class CameraSite(_SiteBase):
                 self._sync.append(r)
             else:
                 r.start()
-        self.sequencer.start(0.0)
+        stage = 0
+        if isinstance(self.head, NtcipSignalHead):
+            stage = self.head.open(0.0)  # the stage the cabinet shows green: begin there
+        self.sequencer.start(0.0, stage)
 
     def tick(self, k: int, t: float) -> CheckedMeasurements | None:
         fresh = False
@@ -384,6 +396,8 @@ class CameraSite(_SiteBase):
             measured = self.health.read(t)
             seq = self.sequencer
             seq.step(t, self.watched.decide(t, measured, seq.state))
+        if isinstance(self.head, NtcipSignalHead):
+            supervise(self.head, self.sequencer, t)  # a failure: fault, the fallback
         return measured
 
     def camera_health(self) -> dict[str, dict[str, Any]]:
@@ -402,6 +416,18 @@ class CameraSite(_SiteBase):
     def close(self) -> None:
         for r in self.readers.values():
             r.stop()
+        if isinstance(self.head, NtcipSignalHead):
+            self.head.close(release=True)  # the cabinet runs its own timing from now
+
+
+def _make_head(
+    config: ServeConfig, junction: Junction, events: EventLog
+) -> DryRunSignalHead | NtcipSignalHead:
+    if config.head == "ntcip":
+        if config.ntcip is None:
+            raise ValueError(f"{config.source}: [head]: kind 'ntcip' needs a target")
+        return NtcipSignalHead(config.ntcip, junction, log=events)
+    return DryRunSignalHead(log=events)
 
 
 def calibrated_zones(camera: CameraConfig) -> list[ViewZone]:
