@@ -364,6 +364,28 @@ def _intervals(raw: pd.DataFrame, phase: int) -> list[tuple[float, str]]:
     ]
 
 
+def _footer(fig: Any, result: AtspmResult) -> None:
+    from signalsight import __version__
+
+    fig.text(
+        0.01,
+        0.005,
+        f"signalsight atspm {result.log.name} (signalsight {__version__}; atspm "
+        f"{_atspm_version()}); arrivals shifted {result.travel_s:g} s",
+        fontsize=7,
+        color="0.35",
+    )
+
+
+def _atspm_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("atspm")
+    except PackageNotFoundError:
+        return "?"
+
+
 def draw_pcd(
     result: AtspmResult, path: str | Path, phases: Sequence[int] | None = None, label: str = ""
 ) -> Path:
@@ -411,8 +433,9 @@ def draw_pcd(
         ax.set_title(title, fontsize=10)
         ax.set_ylabel("s into cycle")
     axes[-1, 0].set_xlabel("cycle start, s from the log's start")
-    fig.suptitle(f"Purdue Coordination Diagram {label}".strip(), fontsize=11)
-    fig.tight_layout()
+    fig.suptitle(f"Purdue Coordination Diagram: {label}".strip(": "), fontsize=11)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    _footer(fig, result)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
@@ -463,8 +486,9 @@ def draw_split_monitor(
         if seen:
             ax.legend(fontsize=8, loc="upper right")
     axes[-1, 0].set_xlabel("green start, s from the log's start")
-    fig.suptitle(f"Split monitor {label}".strip(), fontsize=11)
-    fig.tight_layout()
+    fig.suptitle(f"Split monitor: {label}".strip(": "), fontsize=11)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    _footer(fig, result)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
