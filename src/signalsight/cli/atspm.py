@@ -123,4 +123,17 @@ def _print_table(doc: dict[str, Any]) -> None:
             "-" if green is None else f"{green:.1f}",
             f"{r.get('yellow_actuations', 0)} / {r.get('red_actuations', 0)}",
         )
-    wide_console(140).print(table)
+    console = wide_console(140)
+    console.print(table)
+    check = doc.get("cross_check")
+    if check and check.get("aog") is not None:
+        sf = check.get("split_failure_diff_pp")
+        console.print(
+            f"against SUMO's truth of this run: arrivals on green {_pct(check['aog'])} % "
+            f"(truth {_pct(check['aog_truth'])} %, {check['aog_diff_pp']:+.2f} points); split "
+            f"failures {_pct(check['split_failure_rate'])} % of cycles (truth "
+            f"{_pct(check['split_failure_rate_truth'])} %"
+            + ("" if sf is None else f", {sf:+.2f} points")
+            + ")",
+            highlight=False,
+        )

@@ -585,9 +585,12 @@ def write_sidecar(
     start: dt.datetime = DEFAULT_START,
     lane_speed_ms: Mapping[str, float] | None = None,
     source: str = "",
+    truth: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write the log's map: the phases and detector channels, ``atspm``'s detector config, and
-    each detector lane's speed limit (the advance detector's travel time to the stop line)."""
+    """Write the log's map: the phases and detector channels, ``atspm``'s detector config, each
+    detector lane's speed limit (the advance detector's travel time to the stop line) and, for a
+    simulated run, the simulator's truth of the measures (``signalsight atspm`` then prints the
+    cross-check)."""
     import json
 
     path = sidecar_path(log)
@@ -600,6 +603,8 @@ def write_sidecar(
         "detector_config": nema.detector_config(device_id),
         "lane_speed_ms": dict(lane_speed_ms or {}),
     }
+    if truth is not None:
+        doc["truth"] = dict(truth)
     path.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     return path
 

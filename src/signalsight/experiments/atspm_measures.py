@@ -97,6 +97,7 @@ class AtspmResult:
     detector_config: pd.DataFrame
     raw: pd.DataFrame
     written: list[Path] = field(default_factory=list)
+    truth: dict[str, Any] | None = None  # a simulated run's truth, from the map beside its log
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -112,6 +113,7 @@ class AtspmResult:
             "devices": sorted({int(d) for d in self.raw["DeviceId"].unique()}),
             "period": [str(self.raw["TimeStamp"].min()), str(self.raw["TimeStamp"].max())],
             "phases": self.summary,
+            "cross_check": None if self.truth is None else cross_check(self, self.truth),
             "written": [str(p) for p in self.written],
         }
 
@@ -231,7 +233,7 @@ def compute(
             except Exception:  # a measure the log has no events for leaves no table
                 tables[name] = pd.DataFrame()
     summary = _summary(tables, raw)
-    return AtspmResult(log, options, travel, tables, summary, cfg, raw)
+    return AtspmResult(log, options, travel, tables, summary, cfg, raw, truth=doc.get("truth"))
 
 
 def _phases(raw: pd.DataFrame) -> list[int]:

@@ -341,7 +341,8 @@ class HiResFeed:
 
     def write(self, path: str | Path, end_s: float) -> Path:
         """The log at ``path``, and beside it its map (:func:`~signalsight.control.hires.
-        sidecar_path`): the phases, the detector channels, their lanes' speed limits."""
+        sidecar_path`): the phases, the detector channels, their lanes' speed limits, and SUMO's
+        truth of the measures."""
         self.recorder.finish(end_s)
         out = write_hires(path, self.recorder.frame())
         speeds = self._lane_speed_ms
@@ -352,6 +353,7 @@ class HiResFeed:
             start=self.recorder.start,
             lane_speed_ms=speeds,
             source=f"signalsight simulation of {self.prepared.name}",
+            truth=None if self.truth is None else self.truth.summary(),
         )
         return out
 
