@@ -113,6 +113,8 @@ def test_simulate_writes_a_log_and_its_map(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["options"]["travel_s"] > 0  # from the map: distance over the speed limit
     assert set(doc["phases"]) == {"2", "4", "6", "8"}
+    check = doc["cross_check"]  # SUMO's truth rides in the map beside a simulated log
+    assert check["aog_truth"] is not None and set(check["phases"]) == {"2", "4", "6", "8"}
 
 
 @pytest.mark.parametrize(
