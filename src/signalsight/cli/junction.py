@@ -25,7 +25,8 @@ def show(
     net: Net = None, sumocfg: Sumocfg = None, tls: Tls = None, as_json: opt.Json = False
 ) -> None:
     """Print the stages (green links, program green, amber, all-red, lanes) signalsight reads
-    from a traffic light's program, and its conflicts.
+    from a traffic light's program, its conflicts, and the hi-res log's map of it: each stage's
+    NEMA phases and each lane's detector channels.
 
     Example: signalsight junction show --sumocfg my/junction.sumocfg
     """
@@ -35,7 +36,9 @@ def show(
     if as_json:
         print_json(info)
         return
-    Console().print(_stages_table(info))
+    console = Console()
+    console.print(_stages_table(info))
+    console.print(_detectors_table(info["nema"]))
 
 
 def four_arm(
@@ -56,7 +59,7 @@ def four_arm(
 
 
 _COLUMNS = ("stage", "links (G protected, g permitted)", "program green s", "amber s",
-            "all-red s", "critical lanes")  # fmt: skip
+            "all-red s", "critical lanes", "NEMA phases")  # fmt: skip
 
 
 def _stages_table(info: dict[str, Any]) -> Table:
@@ -75,5 +78,25 @@ def _stages_table(info: dict[str, Any]) -> Table:
             f"{s['amber_s']:g}",
             f"{s['all_red_s']:g}",
             ", ".join(s["critical_lanes"]),
+            " + ".join(map(str, info["nema"]["stage_phases"][k])),
         )
+    return t
+
+
+def _detectors_table(nema: dict[str, Any]) -> Table:
+    rings = nema["rings"]
+    barriers = " | ".join(" ".join(map(str, b)) for b in nema["barriers"])
+    t = Table(
+        title=f"hi-res log detector channels (phases in ring 1: "
+        f"{', '.join(p for p, r in rings.items() if r == 1)}; ring 2: "
+        f"{', '.join(p for p, r in rings.items() if r == 2) or '-'}; barriers {barriers})",
+        title_justify="left",
+    )
+    for col in ("channel", "lane", "phase", "function", "zone, m from the stop line"):
+        t.add_column(col)
+    for d in nema["detectors"]:
+        t.add_row(
+            str(d["channel"]), d["lane"], str(d["phase"]), d["function"],
+            f"{d['near_m']:g}-{d['far_m']:g}",
+        )  # fmt: skip
     return t

@@ -11,10 +11,17 @@ __all__ = ["describe_junction", "junction_info"]
 
 
 def describe_junction(net_file: Path, tls_id: str | None = None) -> dict[str, Any]:
-    """The stages, clearances, lanes and conflicts signalsight reads from a traffic light."""
+    """The stages, clearances, lanes and conflicts signalsight reads from a traffic light, and
+    the hi-res log's map of it (stages as NEMA phases, lanes as detector channels)."""
+    import sumolib
+
+    from signalsight.control.hires import NemaMap
     from signalsight.sim.junction import read_junction
 
     j = read_junction(net_file, tls_id)
+    net = sumolib.net.readNet(str(net_file))
+    lengths = {lane: float(net.getLane(lane).getLength()) for lane in j.lanes}
+    nema = NemaMap.from_junction(j, lane_lengths_m=lengths)
     return {
         "tls_id": j.name,
         "links": j.n_links,
@@ -36,6 +43,8 @@ def describe_junction(net_file: Path, tls_id: str | None = None) -> dict[str, An
         ],
         "conflicts": {str(i): sorted(f) for i, f in enumerate(j.conflicts.foes) if f},
         "yields": {str(i): sorted(y) for i, y in enumerate(j.conflicts.yields) if y},
+        # the hi-res log's map (NEMA phases, detector channels; truth sensor distances)
+        "nema": nema.to_dict(),
     }
 
 
