@@ -112,7 +112,7 @@ def test_stream_sends_numbered_updates(client):
     ids = [int(line[4:]) for line in text.splitlines() if line.startswith("id: ")]
     kinds = [line[7:] for line in text.splitlines() if line.startswith("event: ")]
     assert len(ids) == 4 and ids == sorted(ids)
-    assert set(kinds) <= {"state", "interval", "event", "gap"}
+    assert set(kinds) <= {"state", "spat", "interval", "event", "gap"}
     data = [json.loads(line[6:]) for line in text.splitlines() if line.startswith("data: ")]
     assert any("signal" in d or "kind" in d or "counts" in d for d in data)
 

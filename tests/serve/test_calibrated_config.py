@@ -272,3 +272,18 @@ def test_switching_to_a_queue_controller_without_calibration_is_422_and_changes_
     # a controller that reads stop-line counts only is still taken
     r = client.post("/api/v1/controller", json={"name": "webster-fixed"}, headers=AUTH)
     assert r.status_code == 200 and e.site.controller_name == "webster-fixed"
+
+
+def test_calibrated_lanes_get_the_hi_res_logs_detector_zones(cal_dir):
+    from signalsight.serve.sites import calibrated_detector_zones, camera_nema
+
+    cfg = config_from_mapping(site(calibrated=("b",)), base=cal_dir, source="cams.toml")
+    nema = camera_nema(cfg.junction, cfg.cameras)
+    advance = {d.lane: d for d in nema.detectors if d.function == "Advance"}
+    assert advance["b_0"].far_m == pytest.approx(47.0)  # half the marked 90 m, a 2 m zone
+    zones = calibrated_detector_zones(cfg.cameras, nema)
+    # only the calibrated camera: a stop-bar zone and an advance zone, on the map's channels
+    assert {(z.camera, z.lane_id, z.kind) for z in zones} == {("b", "b_0", "detector")}
+    assert sorted(z.channel for z in zones) == sorted(
+        d.channel for d in nema.detectors if d.lane == "b_0"
+    )

@@ -2,7 +2,9 @@
 writes with a bearer token, each write checked, rate-limited and logged.
 
 Under ``/api/v1/``: ``state``, ``counts``, ``events``, ``plans``, ``runs``, ``timeline``,
-``cameras``, ``cameras/{name}.jpg``, ``stream`` (server-sent events) to read; ``plan``,
+``spat`` (SAE J2735 states and change windows per signal group), ``nema`` (the NEMA phase map),
+``events.csv?format=indiana`` (the hi-res log), ``cameras``, ``cameras/{name}.jpg``, ``stream``
+(server-sent events) to read; ``plan``,
 ``controller``, ``fallback``, ``ack`` to write. The OpenAPI spec is at ``/openapi.json``, its
 pages at ``/docs``, the dashboard at ``/``.
 
@@ -13,6 +15,7 @@ token file, never the command line). A burst of writes past the bucket is 429 wi
 """
 
 import asyncio
+import datetime as dt
 import hmac
 import json
 import math
@@ -30,12 +33,14 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from signalsight import __version__
 from signalsight.serve.engine import LiveJunction, Refused
+from signalsight.serve.store import HIRES_MAX
 
 __all__ = ["MAX_BODY", "RateLimit", "Tokens", "create_app"]
 
 MAX_BODY = 16 * 1024
 STATIC = Path(__file__).parent / "static"
 _BEARER = "Bearer "
+HIRES_FORMATS = ("indiana",)  # the Indiana hi-res enumerations' columns, as atspm reads them
 
 
 @dataclass(frozen=True)
@@ -278,6 +283,61 @@ def create_app(
     def timeline(cycles: Annotated[int, Query(ge=1, le=50)] = 3) -> dict[str, Any]:
         return engine.timeline(cycles)
 
+    @app.get(
+        "/api/v1/spat",
+        summary="SPaT: per signal group (one link each) its SAE J2735 movement state and the "
+        "window of its next change (minEndTime, maxEndTime, likelyTime; seconds and TimeMarks)",
+        responses={503: {}},
+    )
+    def get_spat() -> dict[str, Any]:
+        message = engine.spat
+        if not message:
+            raise HTTPException(503, "starting: no SPaT yet")
+        return message
+
+    @app.get(
+        "/api/v1/nema",
+        summary="The NEMA map: the phases of each stage, each signal group's phase, the detector "
+        "channels, and atspm's detector configuration",
+    )
+    def get_nema() -> dict[str, Any]:
+        return engine.nema_info()
+
+    @app.get(
+        "/api/v1/events.csv",
+        summary="The hi-res event log (Indiana enumerations: TimeStamp,DeviceId,EventId,"
+        "Parameter; UTC to the tenth), oldest first, since <= TimeStamp < until",
+        response_class=Response,
+        responses={200: {"content": {"text/csv": {}}}, 422: {}},
+    )
+    def events_csv(
+        format_: Annotated[
+            str, Query(alias="format", max_length=32, description="'indiana' (the only one)")
+        ] = "indiana",
+        since: Annotated[
+            str | None, Query(max_length=64, description="ISO 8601 time (UTC if no offset)")
+        ] = None,
+        until: Annotated[
+            str | None, Query(max_length=64, description="ISO 8601 time (UTC if no offset)")
+        ] = None,
+        limit: Annotated[int, Query(ge=1, le=HIRES_MAX)] = 100_000,
+    ) -> Response:
+        if format_ not in HIRES_FORMATS:
+            raise HTTPException(
+                422, f"format: expected one of {', '.join(HIRES_FORMATS)}, got {format_!r}"
+            )
+        lo, hi = _hires_time("since", since), _hires_time("until", until)
+        rows = engine.hires_events(since=lo, until=hi, limit=limit + 1)
+        truncated = len(rows) > limit
+        lines = ["TimeStamp,DeviceId,EventId,Parameter"]
+        lines += [f"{r.timestamp},{r.device_id},{r.event_id},{r.parameter}" for r in rows[:limit]]
+        headers = {
+            "Content-Disposition": 'attachment; filename="signalsight-hires.csv"',
+            "Cache-Control": "no-store",
+            "X-Truncated": "true" if truncated else "false",
+        }
+        return Response("\n".join(lines) + "\n", media_type="text/csv", headers=headers)
+
     @app.get("/api/v1/cameras", summary="The cameras and their health")
     def cameras() -> dict[str, Any]:
         health = engine.snapshot.get("health", {}).get("cameras", {}) if engine.snapshot else {}
@@ -310,8 +370,9 @@ def create_app(
 
     @app.get(
         "/api/v1/stream",
-        summary="Server-sent events: state (on each signal change, and each second), interval, "
-        "event; resume with Last-Event-ID or ?after=",
+        summary="Server-sent events: state (on each signal change, and each second), spat (when "
+        "a signal group's state or window moves), interval, event; resume with Last-Event-ID or "
+        "?after=",
         response_class=StreamingResponse,
         responses={200: {"content": {"text/event-stream": {}}}},
     )
@@ -406,6 +467,24 @@ def create_app(
         app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_middleware(_BodyLimit, limit=MAX_BODY)
     return app
+
+
+def _hires_time(name: str, value: str | None) -> str | None:
+    """A query's ISO 8601 time as the hi-res log's UTC ``YYYY-MM-DD HH:MM:SS.f``."""
+    if value is None:
+        return None
+    try:
+        t = dt.datetime.fromisoformat(value.strip())
+        if t.tzinfo is not None:
+            t = t.astimezone(dt.UTC).replace(tzinfo=None)
+    except (ValueError, OverflowError):
+        raise HTTPException(
+            422, f"{name}: expected an ISO 8601 time such as 2026-01-05T07:00:00Z, got {value!r}"
+        ) from None
+    return (
+        f"{t.year:04d}-{t.month:02d}-{t.day:02d} "
+        f"{t.hour:02d}:{t.minute:02d}:{t.second:02d}.{t.microsecond // 100_000}"
+    )
 
 
 def _jpeg(latest: Any) -> bytes:

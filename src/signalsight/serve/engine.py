@@ -8,7 +8,17 @@ tick per control step, paced so that control time runs ``speed`` times the wall 
   (one transaction: a crash loses at most this interval);
 * stores every new plan of the controller;
 * publishes a new snapshot of the state (an immutable dict swapped in whole, so that the API reads
-  it without waiting for a tick) and, on a signal change, a ``state`` update on the event stream.
+  it without waiting for a tick) and, on a signal change, a ``state`` update on the event stream;
+* computes the SPaT (:mod:`signalsight.control.spat`: per signal group its J2735 state and the
+  window of its next change, from the sequencer and the guard) and, when a group's state or
+  window moves, a ``spat`` update on the stream;
+* feeds the site's hi-res log (:class:`~signalsight.control.hires.HiResRecorder`: the displayed
+  link string every tick, the detector zones' edges) and stores its events with each interval
+  (the same transaction).
+
+Times outside the control clock — the hi-res log's ``TimeStamp``, SPaT's TimeMarks — are UTC on
+the control clock from the run's start (:attr:`LiveJunction.origin_utc`): the wall clock at
+``--speed 1``.
 
 Operator actions (:meth:`set_plan`, :meth:`set_controller`, :meth:`force_fallback`,
 :meth:`acknowledge`) run between ticks under the engine's lock; a plan is checked by the guard
@@ -18,6 +28,7 @@ the lights through the sequencer and the guard, like every controller decision.
 
 from __future__ import annotations
 
+import datetime as dt
 import logging
 import math
 import threading
@@ -26,13 +37,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from signalsight.control.controllers import FixedTimeController
-from signalsight.control.state import Interval
+from signalsight.control.controllers import FixedTimeController, WebsterController
+from signalsight.control.hires import HiResRecorder, NemaMap, Termination
+from signalsight.control.spat import GroupClock, guard_deadlines, spat
+from signalsight.control.state import Interval, SignalState
 from signalsight.serve.config import ServeConfig
 from signalsight.serve.events import Broadcaster, LiveEventLog
 from signalsight.serve.sites import CameraSite, SimulatedSite, build_site
-from signalsight.serve.snapshot import build_snapshot
-from signalsight.serve.store import Store
+from signalsight.serve.snapshot import build_snapshot, planned_greens_s
+from signalsight.serve.store import HiResRow, Store
 
 __all__ = ["Broadcaster", "LiveEventLog", "LiveJunction", "Refused"]
 
@@ -40,6 +53,7 @@ log = logging.getLogger(__name__)
 
 KEEP_TRANSITIONS = 400  # signal states kept for the timeline (about 60 cycles of two stages)
 KEEP_PLANS = 50
+DEVICE_ID = 1  # the hi-res log's DeviceId (one junction per service)
 
 
 class Refused(ValueError):
@@ -55,6 +69,7 @@ class LiveJunction:
         workdir: scratch files (the SUMO network and routes of a simulated site).
         speed: control seconds per wall second; ``0`` runs as fast as the site goes.
         clock: the wall clock (monotonic seconds); tests pass a fake one.
+        start_utc: the UTC time of the site's begin (default: now, to the second).
     """
 
     def __init__(
@@ -65,6 +80,7 @@ class LiveJunction:
         workdir: Path,
         speed: float = 1.0,
         clock: Callable[[], float] = time.monotonic,
+        start_utc: dt.datetime | None = None,
     ) -> None:
         if not (math.isfinite(speed) and speed >= 0):
             raise ValueError(f"--speed must be >= 0 (0: as fast as possible), got {speed}")
@@ -107,6 +123,20 @@ class LiveJunction:
         self.behind_s = 0.0
         self.operator_plan: list[float] | None = None
         self.snapshot: dict[str, Any] = {}
+        start = start_utc or dt.datetime.now(dt.UTC).replace(microsecond=0)
+        if start.tzinfo is None:
+            start = start.replace(tzinfo=dt.UTC)
+        self.origin_utc = start - dt.timedelta(seconds=self.site.begin_s)
+        self.spat: dict[str, Any] = {}
+        self._spat_key: tuple[Any, ...] | None = None
+        self._group_clock = GroupClock()
+        self._last_step_s = self.t_s  # the time of the last step of the sequencer
+        self.nema: NemaMap | None = None
+        self.hires: HiResRecorder | None = None
+        self._feed_hires = False
+        self._detectors: Any = None  # the sensor whose detector zones' edges feed the log
+        self._lane_speed_ms: dict[str, float] = {}
+        self._hires_lock = threading.Lock()  # a read never sees events both stored and pending
 
     # -- running -------------------------------------------------------------------------------
     def open(self) -> None:
@@ -117,6 +147,8 @@ class LiveJunction:
             self.site.open()
             if isinstance(self.site, SimulatedSite):
                 self.site.wiring.approach_errors = None  # evaluation only: not kept live
+            self._open_hires()
+            self._group_clock.update(self.t_s, self.site.sequencer.guard.last_links)
             self._opened = True
             self.events.write(
                 "service",
@@ -137,12 +169,132 @@ class LiveJunction:
             with self.lock:
                 self._tick()
 
+    def _open_hires(self) -> None:
+        """The site's hi-res log: the Wiring's where it keeps one, else ours, fed each tick."""
+        site = self.site
+        feed = getattr(getattr(site, "wiring", None), "hires", None)
+        if feed is not None:
+            self.nema, self.hires = feed.nema, feed.recorder
+            return
+        if isinstance(site, SimulatedSite):
+            from signalsight.sim.hires import nema_map_for
+            from signalsight.sim.vision_loop import detector_zones
+
+            vision = site.wiring.vision
+            self.nema = nema_map_for(site.wiring.sumo, site.prepared, vision=vision is not None)
+            lanes = {d.lane for d in self.nema.detectors}
+            self._lane_speed_ms = {
+                lane: float(site.wiring.sumo.lane.getMaxSpeed(lane)) for lane in sorted(lanes)
+            }
+            if vision is not None:  # the cameras' zones of the detector channels
+                vision.sensor.add_zones(detector_zones(vision.measured, self.nema.detectors))
+                self._detectors = vision.sensor
+        else:
+            # a camera site's map puts the advance zones where its cameras see them
+            self.nema = getattr(site, "nema", None) or NemaMap.from_junction(site.junction)
+            self._detectors = getattr(site, "sensor", None)
+        self.hires = HiResRecorder(self.nema, device_id=DEVICE_ID)
+        self._feed_hires = True
+        self.hires.signal(self.t_s, self.site.sequencer.guard.last_links)
+
+    def _hires_tick(self, t_s: float, before: SignalState) -> None:
+        """What the head shows from ``t_s`` (and why a green ended), and the detectors' edges."""
+        rec = self.hires
+        if rec is None or not self._feed_hires:
+            return
+        seq = self.site.sequencer
+        guard = seq.guard
+        termination = None
+        if before.interval is Interval.GREEN and not seq.state.is_green(before.stage):
+            at_max = t_s >= guard.green_deadline_s(before) - 1e-6
+            inner = getattr(self.site.watched, "controller", None)
+            planned = isinstance(inner, (FixedTimeController, WebsterController))
+            if at_max:
+                termination = Termination.MAX_OUT
+            elif planned or guard.in_fallback:
+                termination = Termination.FORCE_OFF
+            else:
+                termination = Termination.GAP_OUT
+        rec.signal(t_s, guard.last_links, termination)
+        take = getattr(self._detectors, "take_edges", None)
+        if take is not None:
+            known = {d.channel for d in rec.nema.detectors}
+            for t, channel, on in take():
+                if channel in known:
+                    rec.detector(t, channel, on)
+
+    def _finish_hires(self) -> None:
+        """The red clearances due by now end in the log (no step will close them)."""
+        if self.hires is not None and self._feed_hires:
+            self.hires.finish(self.t_s)
+
+    def _hires_rows(self, events: list[tuple[float, Any, int]]) -> list[HiResRow]:
+        """Events as the store's rows: the UTC ``TimeStamp`` to the tenth, in time order."""
+        order = sorted(range(len(events)), key=lambda k: (round(events[k][0], 1), k))
+        device = self.hires.device_id if self.hires is not None else DEVICE_ID
+        rows = []
+        for k in order:
+            t, code, param = events[k]
+            stamp = self.origin_utc + dt.timedelta(seconds=round(t, 1))
+            ts = stamp.strftime("%Y-%m-%d %H:%M:%S.%f")[:-5]
+            rows.append(HiResRow(ts, device, int(code), int(param), round(t, 3)))
+        return rows
+
+    def hires_events(
+        self, *, since: str | None = None, until: str | None = None, limit: int = 100_000
+    ) -> list[HiResRow]:
+        """The hi-res log's rows with ``since <= TimeStamp < until`` (``YYYY-MM-DD
+        HH:MM:SS.f``, UTC), oldest first: the stored ones, then those of the interval under way."""
+        with self._hires_lock:
+            rows = self.store.hires_events(since=since, until=until, limit=limit)
+            rec = self.hires
+            pending = [] if rec is None else self._hires_rows(list(rec.events))
+        pending = [
+            r
+            for r in pending
+            if (since is None or r.timestamp >= since) and (until is None or r.timestamp < until)
+        ]
+        rows = sorted(rows + pending, key=lambda r: r.timestamp)  # stable: stored ones first
+        return rows[:limit]
+
+    def nema_info(self) -> dict[str, Any]:
+        """The hi-res log's map, as :func:`~signalsight.control.hires.write_sidecar` writes it
+        beside a log (so ``signalsight atspm`` reads it): the NEMA phases of each stage, the
+        detector channels, ``atspm``'s detector configuration, the detector lanes' speed limits;
+        and each signal group's phase."""
+        nema = self.nema or NemaMap.from_junction(self.site.junction)
+        j = self.site.junction
+        device = self.hires.device_id if self.hires is not None else DEVICE_ID
+        return {
+            "format": "signalsight hi-res map 1",
+            "source": f"signalsight serve: {self.config.name}",
+            "device_id": device,
+            "start": self.origin_utc.replace(tzinfo=None).isoformat(),
+            "nema": nema.to_dict(),
+            "detector_config": nema.detector_config(device),
+            "lane_speed_ms": dict(self._lane_speed_ms),
+            "signal_groups": [
+                {
+                    "signal_group": i + 1,
+                    "link": i,
+                    "lane": j.link_lanes[i],
+                    "nema_phase": nema.link_phase[i] or None,
+                }
+                for i in range(j.n_links)
+            ],
+        }
+
     def _tick(self) -> None:
         site = self.site
         if self.t_s >= site.end_s - 1e-9:
             self._finish("the simulation reached its end")
             return
+        before = site.sequencer.state
+        t_step = self.t_s
         measured = site.tick(self.k, self.t_s)
+        self._hires_tick(t_step, before)
+        self._group_clock.update(t_step, site.sequencer.guard.last_links)
+        self._last_step_s = t_step
         self.k += 1
         self.t_s = site.begin_s + self.k * self.step_s
         if measured is not None:
@@ -159,9 +311,19 @@ class LiveJunction:
         self._publish_state()
 
     def _close_interval(self) -> None:
-        record = self.store.add_interval(
-            self.run_id, self._interval_start, self.t_s, self._interval, sorted(self._excluded)
-        )
+        with self._hires_lock:
+            rec = self.hires
+            events = [] if rec is None else list(rec.events)
+            record = self.store.add_interval(
+                self.run_id,
+                self._interval_start,
+                self.t_s,
+                self._interval,
+                sorted(self._excluded),
+                hires=self._hires_rows(events),
+            )
+            if rec is not None:  # stored: what the log keeps in memory is the interval under way
+                del rec.events[: len(events)]
         self.broadcaster.publish("interval", record)
         self._interval_start = self.t_s
         self._interval = dict.fromkeys(self.site.lanes, 0)
@@ -188,6 +350,9 @@ class LiveJunction:
         seq = self.site.sequencer
         if len(seq.transitions) > 2 * KEEP_TRANSITIONS:
             del seq.transitions[:-KEEP_TRANSITIONS]
+        shown = seq.guard.shown_log
+        if len(shown) > 2 * KEEP_TRANSITIONS:
+            del shown[:-KEEP_TRANSITIONS]
         inner = getattr(self.site.watched, "controller", None)
         history = getattr(inner, "history", None)
         if isinstance(history, list) and len(history) > 2 * KEEP_PLANS:
@@ -203,6 +368,7 @@ class LiveJunction:
     def _finish(self, reason: str) -> None:
         if not self.finished:
             self.finished = True
+            self._finish_hires()
             if self.t_s > self._interval_start:
                 self._close_interval()
             self.events.write("service", self.t_s, action="finished", reason=reason)
@@ -242,6 +408,7 @@ class LiveJunction:
             self._thread.join(timeout=10)
         with self.lock:
             if self._opened and not self.finished and self.t_s > self._interval_start:
+                self._finish_hires()
                 self._close_interval()  # a clean stop keeps the interval in progress too
             if self._opened:
                 self.events.write("service", self.t_s, action="stop")
@@ -261,6 +428,38 @@ class LiveJunction:
             self._last_signal = signal
             self._last_state_pub = now
             self.broadcaster.publish("state", snap)
+        self._publish_spat(force=force)
+
+    def spat_now(self) -> Any:
+        """The SPaT at the control time now (:func:`signalsight.control.spat.spat`)."""
+        site = self.site
+        seq = site.sequencer
+        guard = seq.guard
+        state = seq.state
+        nema = self.nema
+        return spat(
+            site.junction,
+            state,
+            self.t_s,
+            seq.rules,
+            # read off the guard at the step it was given the calls in
+            guard_deadlines(guard, state, self._last_step_s),
+            tick_s=self.step_s,
+            planned_greens_s=planned_greens_s(site.watched, guard, site.fixed_greens_s),
+            link_phases=None if nema is None else nema.link_phase,
+            since_s=self._group_clock.since_s,
+        )
+
+    def _publish_spat(self, *, force: bool = False) -> None:
+        """The SPaT (swapped in whole) and, when a group's state or window moved, a ``spat``
+        update on the stream."""
+        current = self.spat_now()
+        message = current.to_dict(self.origin_utc)
+        self.spat = message
+        key = current.key()
+        if force or key != self._spat_key:
+            self._spat_key = key
+            self.broadcaster.publish("spat", message)
 
     def _build_snapshot(self) -> dict[str, Any]:
         return build_snapshot(self)

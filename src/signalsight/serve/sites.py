@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +33,7 @@ from signalsight.control.eventlog import EventLog
 from signalsight.control.guard import GuardConfig
 from signalsight.control.heads import DryRunSignalHead
 from signalsight.control.health import CheckedMeasurements, HealthConfig, HealthMonitor
+from signalsight.control.hires import DEFAULT_ADVANCE_M, DEFAULT_PRESENCE_M, NemaMap
 from signalsight.control.junction import Junction
 from signalsight.control.ntcip import NtcipSignalHead, supervise
 from signalsight.control.signal import SignalSequencer
@@ -50,7 +51,9 @@ __all__ = [
     "Overlay",
     "SimulatedSite",
     "build_site",
+    "calibrated_detector_zones",
     "calibrated_zones",
+    "camera_nema",
 ]
 
 log = logging.getLogger(__name__)
@@ -315,6 +318,9 @@ class CameraSite(_SiteBase):
                 from signalsight.vision.camera_calibration_io import calibration_overlay
 
                 self._overlays[cam.name] = Overlay.from_layer(*calibration_overlay(cam.calibration))
+        # the hi-res log's map, and its detector channels on the calibrated lanes
+        self.nema = camera_nema(self.junction, config.cameras)
+        zones += calibrated_detector_zones(config.cameras, self.nema)
         sensor = VisionSensor(
             JunctionPipeline(pipelines), counter_lanes, zones=zones, on_frame=self._on_frame
         )
@@ -448,6 +454,38 @@ def calibrated_zones(camera: CameraConfig) -> list[ViewZone]:
         )
         for lane_id, lane in camera.calibrated_lanes()
     ]
+
+
+def camera_nema(junction: Junction, cameras: Sequence[CameraConfig]) -> NemaMap:
+    """The hi-res log's map of a camera site: the junction's stages as NEMA phases and each lane's
+    stop-bar and advance channels, the advance zone half way along the shortest calibrated lane
+    (far ends of a camera's view see small boxes), at most the truth sensor's distance."""
+    marked = [lane.geometry.length_m for cam in cameras for _, lane in cam.calibrated_lanes()]
+    advance = min([DEFAULT_ADVANCE_M, *(m / 2 for m in marked)])
+    if advance <= DEFAULT_PRESENCE_M:  # too short a view for an advance zone beyond the stop bar
+        advance = DEFAULT_PRESENCE_M + 2.0
+    return NemaMap.from_junction(junction, advance_m=advance)
+
+
+def calibrated_detector_zones(cameras: Sequence[CameraConfig], nema: NemaMap) -> list[ViewZone]:
+    """The detector channels of ``nema`` on each camera's calibrated lanes (pixels only; a lane
+    no camera calibrates logs no detector events)."""
+    from signalsight.sim.vision_loop import detector_zone
+
+    zones = []
+    for cam in cameras:
+        cal = cam.calibration
+        if cal is None:
+            continue
+        for lane_id, lane in cam.calibrated_lanes():
+            for d in nema.detectors:
+                if d.lane != lane_id:
+                    continue
+                half = lane.geometry.width_m / 2 + cam.lateral_margin_m
+                z = detector_zone(cam.name, cal.camera, lane.geometry, d, half_width_m=half)
+                if z is not None:
+                    zones.append(z)
+    return zones
 
 
 def build_site(

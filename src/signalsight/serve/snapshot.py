@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from signalsight.control.controllers import FixedTimeController
+from signalsight.control.controllers import FIXED_PLAN, FixedTimeController, WebsterController
 from signalsight.control.state import Interval
 
 if TYPE_CHECKING:
     from signalsight.serve.engine import LiveJunction
 
-__all__ = ["build_snapshot"]
+__all__ = ["build_snapshot", "planned_greens_s"]
 
 
 def _plan_of(controller: Any) -> tuple[list[float] | None, list[float] | None]:
@@ -27,6 +27,24 @@ def _plan_of(controller: Any) -> tuple[list[float] | None, list[float] | None]:
     if history and history[-1].plan is not None:
         current = list(history[-1].plan.greens_s)
     return (None if current is None else list(current)), [float(g) for g in nxt]
+
+
+def planned_greens_s(
+    controller: Any, guard: Any, fallback_greens_s: tuple[float, ...]
+) -> tuple[float, ...] | None:
+    """Per stage the green the lights will most likely get (SPaT's ``likelyTime``): the
+    guard's fallback plan while it runs, a fixed-time plan, the smart controller's plan for the
+    cycle under way; ``None`` for a controller that decides green by green."""
+    if guard.in_fallback:
+        return tuple(fallback_greens_s)
+    inner = getattr(controller, "controller", controller)
+    if isinstance(inner, FixedTimeController):
+        return inner.greens_s
+    if isinstance(inner, WebsterController):
+        if inner.mode == FIXED_PLAN:
+            return tuple(inner.config.fixed_plan_s)
+        return inner.next_greens_s
+    return None
 
 
 def _controller_kind(name: str) -> str:

@@ -9,7 +9,8 @@ NORMAL`` loses committed transactions only on a power cut; ``durable=True`` sync
 What is written when:
 
 * an **interval** (counts per lane over ``interval_s`` of control time) is one transaction when it
-  closes — a crash loses at most the interval in progress;
+  closes, with the hi-res log's events of that interval (``hires``: Indiana enumerations,
+  :mod:`signalsight.control.hires`) — a crash loses at most the interval in progress;
 * a **plan** (a controller's new greens, an operator's fixed plan) and an **event** are committed
   as they happen.
 
@@ -24,13 +25,14 @@ import json
 import math
 import sqlite3
 import threading
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
-__all__ = ["PAGE_MAX", "SqliteStore", "Store"]
+__all__ = ["HIRES_MAX", "PAGE_MAX", "HiResRow", "SqliteStore", "Store"]
 
 PAGE_MAX = 1000  # the most rows one history page returns
+HIRES_MAX = 1_000_000  # the most hi-res events one read returns
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -65,7 +67,36 @@ CREATE TABLE IF NOT EXISTS events (
     fields TEXT NOT NULL,
     wall_utc TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS hires (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    run_id INTEGER NOT NULL,
+    timestamp TEXT NOT NULL,
+    device_id INTEGER NOT NULL,
+    event_id INTEGER NOT NULL,
+    parameter INTEGER NOT NULL,
+    t_s REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS hires_timestamp ON hires (timestamp);
 """
+
+
+class HiResRow(NamedTuple):
+    """One event of the hi-res log.
+
+    Attributes:
+        timestamp: ``YYYY-MM-DD HH:MM:SS.f``, UTC, to the tenth of a second (as controllers log
+            it, and as ``atspm`` reads it).
+        device_id: the controller's ``DeviceId``.
+        event_id: the Indiana event code (:class:`~signalsight.control.hires.Code`).
+        parameter: its phase or detector channel.
+        t_s: the control clock's seconds.
+    """
+
+    timestamp: str
+    device_id: int
+    event_id: int
+    parameter: int
+    t_s: float
 
 
 def _now() -> str:
@@ -94,6 +125,7 @@ class Store(Protocol):
         end_s: float,
         counts: Mapping[str, int],
         excluded: list[str],
+        hires: Sequence[HiResRow] = (),
     ) -> dict[str, Any]: ...  # pragma: no cover - protocol
 
     def add_plan(
@@ -115,6 +147,10 @@ class Store(Protocol):
     def events(
         self, *, after: int | None = None, before: int | None = None, limit: int = 100
     ) -> list[dict[str, Any]]: ...  # pragma: no cover - protocol
+
+    def hires_events(
+        self, *, since: str | None = None, until: str | None = None, limit: int = 100_000
+    ) -> list[HiResRow]: ...  # pragma: no cover - protocol
 
     def runs(self) -> list[dict[str, Any]]: ...  # pragma: no cover - protocol
 
@@ -165,17 +201,40 @@ class SqliteStore:
         end_s: float,
         counts: Mapping[str, int],
         excluded: list[str],
+        hires: Sequence[HiResRow] = (),
     ) -> dict[str, Any]:
+        """Store an interval's counts and the hi-res events of the interval (one transaction)."""
         if not end_s > start_s:
             raise ValueError(f"an interval must end after it starts, got {start_s} .. {end_s} s")
         span_h = (end_s - start_s) / 3600.0
         flows = {lane: round(n / span_h, 1) for lane, n in counts.items()}
         wall = _now()
-        seq = self._insert(
-            "INSERT INTO intervals (run_id, start_s, end_s, counts, flows_veh_h, excluded, "
-            "wall_utc) VALUES (?, ?, ?, ?, ?, ?, ?)",
-            (run_id, start_s, end_s, _json(counts), _json(flows), _json(sorted(excluded)), wall),
-        )
+        with self._lock:
+            self._db.execute("BEGIN")
+            try:
+                cur = self._db.execute(
+                    "INSERT INTO intervals (run_id, start_s, end_s, counts, flows_veh_h, "
+                    "excluded, wall_utc) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                    (
+                        run_id,
+                        start_s,
+                        end_s,
+                        _json(counts),
+                        _json(flows),
+                        _json(sorted(excluded)),
+                        wall,
+                    ),
+                )
+                self._db.executemany(
+                    "INSERT INTO hires (run_id, timestamp, device_id, event_id, parameter, t_s) "
+                    "VALUES (?, ?, ?, ?, ?, ?)",
+                    [(run_id, *row) for row in hires],
+                )
+                self._db.execute("COMMIT")
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            seq = int(cur.lastrowid or 0)
         return {
             "seq": seq,
             "run_id": run_id,
@@ -288,6 +347,27 @@ class SqliteStore:
             fields = json.loads(r.pop("fields"))
             out.append({**r, **{k: v for k, v in fields.items() if k not in r}})
         return out
+
+    def hires_events(
+        self, *, since: str | None = None, until: str | None = None, limit: int = 100_000
+    ) -> list[HiResRow]:
+        """Hi-res events with ``since <= timestamp < until`` (strings of :class:`HiResRow`'s
+        format; ``None``: open), oldest first, at most ``limit`` (up to :data:`HIRES_MAX`)."""
+        where, args = [], []
+        if since is not None:
+            where.append("timestamp >= ?")
+            args.append(since)
+        if until is not None:
+            where.append("timestamp < ?")
+            args.append(until)
+        cond = f"WHERE {' AND '.join(where)}" if where else ""
+        with self._lock:
+            cur = self._db.execute(
+                "SELECT timestamp, device_id, event_id, parameter, t_s FROM hires "
+                f"{cond} ORDER BY timestamp, seq LIMIT ?",
+                (*args, max(1, min(int(limit), HIRES_MAX))),
+            )
+            return [HiResRow(*row) for row in cur.fetchall()]
 
     def runs(self) -> list[dict[str, Any]]:
         rows = self._rows("SELECT * FROM runs ORDER BY run_id", ())

@@ -47,11 +47,18 @@ __all__ = ["ArrivalTruth", "HiResFeed", "nema_map_for"]
 _HALTED_MS = 0.1  # SUMO's halting speed (m/s): a vehicle slower than this is queued
 
 
-def nema_map_for(sumo: ModuleType, prepared: Prepared, advance_m: float | None = None) -> NemaMap:
-    """The default :class:`NemaMap` of a prepared junction, with its lanes' lengths."""
+def nema_map_for(
+    sumo: ModuleType, prepared: Prepared, advance_m: float | None = None, *, vision: bool = False
+) -> NemaMap:
+    """The default :class:`NemaMap` of a prepared junction, with its lanes' lengths; under the
+    vision sensor (``vision``) the advance zones half way along the cameras' view (a camera sees
+    ``VIEW_M`` of each approach and boxes far away are small), not at the loops' distance."""
+    from signalsight.sim.setup import VIEW_M
+
+    if advance_m is None:
+        advance_m = min(DEFAULT_ADVANCE_M, VIEW_M / 2) if vision else DEFAULT_ADVANCE_M
     lengths = {lane: float(sumo.lane.getLength(lane)) for lane in prepared.junction.lanes}
-    kwargs: dict[str, Any] = {} if advance_m is None else {"advance_m": advance_m}
-    return NemaMap.from_junction(prepared.junction, lane_lengths_m=lengths, **kwargs)
+    return NemaMap.from_junction(prepared.junction, lane_lengths_m=lengths, advance_m=advance_m)
 
 
 class _SumoDetectors:
@@ -268,14 +275,7 @@ class HiResFeed:
         self.sumo = sumo
         self.step_s = step_s
         self.prepared = prepared
-        if nema is None:
-            # a camera sees VIEW_M of each approach and boxes far away are small: the advance
-            # zone goes half way out, not at the loops' distance
-            from signalsight.sim.setup import VIEW_M
-
-            advance = None if vision is None else min(DEFAULT_ADVANCE_M, VIEW_M / 2)
-            nema = nema_map_for(sumo, prepared, advance)
-        self.nema = nema
+        self.nema = nema or nema_map_for(sumo, prepared, vision=vision is not None)
         self.recorder = HiResRecorder(self.nema, device_id=device_id, start=start)
         self.plan_based = plan_based
         self.vision = vision

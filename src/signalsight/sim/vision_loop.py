@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from signalsight.control.hires import DetectorChannel
 from signalsight.sim.camera_feed import SumoCameraFeed
@@ -37,6 +38,7 @@ __all__ = [
     "VisionLoop",
     "build_vision",
     "counting_accuracy",
+    "detector_zone",
     "detector_zones",
     "loop_zones",
     "measuring_rig",
@@ -217,29 +219,41 @@ def loop_zones(
 def detector_zones(
     rig: CameraRig, detectors: Sequence[DetectorChannel], *, min_length_m: float = 6.0
 ) -> list[ViewZone]:
-    """The hi-res log's detector channels on the cameras: per channel, the image region of its
-    stretch of lane (a stop-bar presence zone, an advance zone), at least ``min_length_m`` long
-    (centred on the channel's zone) so that a box centre cannot jump it between two frames.
-    A channel whose lane no camera sees gets no zone (and logs nothing)."""
+    """The hi-res log's detector channels on the cameras (:func:`detector_zone`). A channel
+    whose lane no camera sees gets no zone (and logs nothing)."""
     zones = []
     for i, camera in enumerate(rig.cameras):
         for lane in rig.lanes_of(i):
             for d in detectors:
-                if d.lane != lane.lane_id:
-                    continue
-                near, far = d.near_m, d.far_m
-                if far - near < min_length_m:
-                    mid = (near + far) / 2
-                    near = max(mid - min_length_m / 2, 0.0)
-                    far = near + min_length_m
-                far = min(far, lane.length_m)
-                if far <= near:
-                    continue
-                try:
-                    poly = lane_strip_px(camera, lane, -far, -near, n=3)
-                except ValueError:  # the stretch is not in this camera's picture
-                    continue
-                zones.append(
-                    ViewZone(camera.name, lane.lane_id, tuple(poly), "detector", channel=d.channel)
-                )
+                if d.lane == lane.lane_id:
+                    z = detector_zone(camera.name, camera, lane, d, min_length_m=min_length_m)
+                    if z is not None:
+                        zones.append(z)
     return zones
+
+
+def detector_zone(
+    name: str,
+    camera: Any,
+    lane: LaneGeometry,
+    d: DetectorChannel,
+    *,
+    min_length_m: float = 6.0,
+    half_width_m: float | None = None,
+) -> ViewZone | None:
+    """The image region of detector channel ``d``'s stretch of ``lane`` on a camera, at least
+    ``min_length_m`` long (centred on the channel's zone) so that a box centre cannot jump it
+    between two frames; ``None`` where the stretch is not in the picture."""
+    near, far = d.near_m, d.far_m
+    if far - near < min_length_m:
+        mid = (near + far) / 2
+        near = max(mid - min_length_m / 2, 0.0)
+        far = near + min_length_m
+    far = min(far, lane.length_m)
+    if far <= near:
+        return None
+    try:
+        poly = lane_strip_px(camera, lane, -far, -near, n=3, half_width_m=half_width_m)
+    except ValueError:  # the stretch is not in this camera's picture
+        return None
+    return ViewZone(name, d.lane, tuple(poly), "detector", channel=d.channel)
