@@ -14,10 +14,11 @@ import numpy as np
 from signalsight.experiments.compare.engine import Failure, run_tasks
 from signalsight.experiments.compare.scenarios import ScenarioSpec
 from signalsight.experiments.compare.stats import (
+    MIN_SEEDS,
     bootstrap_mean,
     holm,
+    holm_levels,
     paired_difference,
-    sign_flip_p,
 )
 from signalsight.experiments.compare.tasks import BEST_FIXED, Store, Task, metric_of
 from signalsight.experiments.compare.tuning import (
@@ -251,13 +252,13 @@ def _summarise(
         got = {t.seed: rows[t.key()] for t in ts if t.key() in rows}
         values[(scenario, name)] = {s: metric_of(r, metric) for s, r in got.items()}
         v = list(values[(scenario, name)].values())
-        iv = bootstrap_mean(v) if v else None
+        iv = bootstrap_mean(v) if len(v) >= MIN_SEEDS else None
         out[(scenario, name)] = {
             "scenario": scenario,
             "controller": name,
             "sensor": sensor,
             "n_seeds": len(v),
-            "mean": None if iv is None else iv.mean,
+            "mean": float(np.mean(v)) if v else None,
             "ci_low": None if iv is None else iv.low,
             "ci_high": None if iv is None else iv.high,
             "diff_vs_reference": None,
@@ -265,6 +266,8 @@ def _summarise(
             "diff_ci_high": None,
             "p_value": None,
             "p_holm": None,
+            "significant": None,
+            "note": "too few seeds" if v and len(v) < MIN_SEEDS else None,
             "mean_stops": _mean(got, "mean_stops"),
             "mean_waiting_time_s": _mean(got, "mean_waiting_time_s"),
             "throughput_veh_h": _mean(got, "throughput_veh_h"),
@@ -280,22 +283,29 @@ def _summarise(
         for spec in specs:
             mine, ref = values[(spec.name, name)], values[(spec.name, reference)]
             common = sorted(set(mine) & set(ref))
-            if len(common) >= 2:
-                tests.append((spec.name, [mine[s] for s in common], [ref[s] for s in common]))
+            a, b = [mine[s] for s in common], [ref[s] for s in common]
+            if len(common) >= MIN_SEEDS:
+                tests.append((spec.name, a, b))
+            elif common:  # the difference without an interval or a test
+                out[(spec.name, name)]["diff_vs_reference"] = float(np.mean(a) - np.mean(b))
         if not tests:
             continue
-        p_values = [sign_flip_p([x - y for x, y in zip(a, b, strict=True)]) for _, a, b in tests]
-        adjusted, levels = holm(p_values)
-        for (scenario, a, b), p, p_adj, alpha in zip(
-            tests, p_values, adjusted, levels, strict=True
+        p_values = [paired_difference(a, b)[1] for _, a, b in tests]
+        adjusted, _ = holm(p_values)
+        rejected, alphas = holm_levels(p_values)
+        for (scenario, a, b), p, p_adj, reject, alpha in zip(
+            tests, p_values, adjusted, rejected, alphas, strict=True
         ):
+            # drawn at the level of the Holm step that decided it: it excludes 0 iff rejected
             iv, _ = paired_difference(a, b, level=1 - alpha)
             out[(scenario, name)].update(
                 diff_vs_reference=iv.mean,
                 diff_ci_low=iv.low,
                 diff_ci_high=iv.high,
+                diff_ci_level=1 - alpha,
                 p_value=p,
                 p_holm=p_adj,
+                significant=reject,
             )
     return [out[(s.name, c)] for s in specs for c in controllers]
 

@@ -24,9 +24,14 @@ __all__ = [
 def _cell(row: dict[str, Any]) -> str:
     if row["mean"] is None:
         return "—"
+    if row["ci_low"] is None:  # below MIN_SEEDS seeds: no interval, no test
+        text = f"{row['mean']:.2f} (too few seeds)"
+        if row["diff_vs_reference"] is not None:
+            text += f" {row['diff_vs_reference']:+.2f}"
+        return text
     text = f"{row['mean']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
     if row["diff_vs_reference"] is not None:
-        mark = "†" if row["p_holm"] is not None and row["p_holm"] < 0.05 else ""
+        mark = "†" if row.get("significant") else ""
         text += f" {row['diff_vs_reference']:+.2f}{mark}"
     return text
 
@@ -107,8 +112,9 @@ def atspm_markdown_table(c: Comparison) -> str | None:
 def rich_table(c: Comparison) -> Table:
     header, body = _grid(c)
     t = Table(
-        title=f"mean over {len(c.seeds)} seeds [95 % CI], then the paired difference to "
-        f"{c.reference!r} (†: Holm-corrected p < 0.05); lower is better",
+        title=f"mean over {len(c.seeds)} seeds [95 % studentised bootstrap CI], then the paired "
+        f"difference to {c.reference!r} (†: Holm rejects at 0.05; no interval or test below "
+        f"5 seeds); lower is better",
         title_justify="left",
     )
     for i, h in enumerate(header):
@@ -171,8 +177,11 @@ def _figure(c: Comparison, path: Path) -> Path:
             r = by[(s, k)]
             if r["mean"] is None:
                 continue
-            err = [[r["mean"] - r["ci_low"]], [r["ci_high"] - r["mean"]]]
             color = "#b2182b" if k == c.reference else "#2166ac"
+            if r["ci_low"] is None:  # too few seeds: the mean alone, hollow
+                ax.plot(r["mean"], y, "o", mfc="none", color=color)
+                continue
+            err = [[r["mean"] - r["ci_low"]], [r["ci_high"] - r["mean"]]]
             ax.errorbar(r["mean"], y, xerr=err, fmt="o", color=color, capsize=3)
         ax.set_yticks(range(len(controllers)), controllers, fontsize=8)
         ax.invert_yaxis()
@@ -181,7 +190,9 @@ def _figure(c: Comparison, path: Path) -> Path:
     for ax in list(axes.flat)[len(scenarios) :]:
         ax.axis("off")
     fig.suptitle(
-        f"mean with 95 % CI over {len(c.seeds)} seeds (reference {c.reference} in red)", fontsize=10
+        f"mean with 95 % studentised bootstrap CI over {len(c.seeds)} seeds (reference "
+        f"{c.reference} in red; hollow: too few seeds for an interval)",
+        fontsize=10,
     )
     fig.tight_layout()
     fig.savefig(path)
