@@ -5,13 +5,23 @@ Every result file the project writes records this, so that a number can be trace
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import platform
 import sys
 from collections.abc import Sequence
 from importlib import metadata
+from pathlib import Path
 from typing import Any
 
-__all__ = ["PACKAGES", "package_versions", "provenance"]
+__all__ = [
+    "PACKAGES",
+    "build_identity",
+    "model_hash",
+    "package_versions",
+    "provenance",
+    "source_hash",
+]
 
 PACKAGES = ("signalsight", "eclipse-sumo", "libsumo", "sumolib", "numpy", "scipy")
 
@@ -35,3 +45,44 @@ def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(),
     }
+
+
+@functools.cache
+def source_hash() -> str:
+    """SHA-256 (first 16 hex digits) of the installed package's source: every ``.py`` file under
+    ``signalsight/`` with its relative path. It changes with any change to the code, in a git
+    checkout or an installed wheel alike (a git revision would miss uncommitted edits)."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        if "__pycache__" in path.parts:
+            continue
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()[:16]
+
+
+@functools.cache
+def model_hash(path: str | None = None) -> str:
+    """SHA-256 (first 16 hex digits) of a detector model file (default: the bundled one)."""
+    if path is None:
+        from signalsight.vision.detect.bundled import default_model_path
+
+        model = default_model_path()
+    else:
+        model = Path(path)
+    if not model.is_file():
+        return "missing"
+    return hashlib.sha256(model.read_bytes()).hexdigest()[:16]
+
+
+def build_identity(*, vision: bool = False) -> dict[str, Any]:
+    """What made a stored result, for result stores' keys: the package version, a hash of its
+    source, SUMO's versions and, for a run through the cameras, the bundled model's hash."""
+    versions = package_versions(("signalsight", "eclipse-sumo", "libsumo", "sumolib"))
+    out: dict[str, Any] = {"versions": versions, "source": source_hash()}
+    if vision:
+        out["model"] = model_hash()
+    return out

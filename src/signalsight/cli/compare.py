@@ -27,7 +27,11 @@ Scenarios = Annotated[
 ]
 Controllers = Annotated[
     str,
-    typer.Option("--controllers", help=f"Comma-separated, of: {opt.CONTROLLER_NAMES}, best-fixed."),
+    typer.Option(
+        "--controllers",
+        help=f"Comma-separated, of: {opt.CONTROLLER_NAMES}, best-fixed. The default under "
+        "--sensor vision leaves out delay-based (it reads SUMO's own detectors).",
+    ),
 ]
 TuneSeeds = Annotated[
     int,

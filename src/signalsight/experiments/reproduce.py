@@ -91,7 +91,8 @@ class RunCache:
     """Finished runs kept on disk (``DIR/runs/``), so that an interrupted reproduction resumes.
 
     A run is stored under a digest of everything that makes it (its scenario, its whole config,
-    the signalsight version), written to a temporary file and renamed, so that a kill leaves no
+    the signalsight version, a hash of its source, SUMO's versions, the bundled model's hash for
+    a camera run), written to a temporary file and renamed, so that a kill leaves no
     half file. A file that cannot be read back is run again.
     """
 
@@ -101,8 +102,11 @@ class RunCache:
     @staticmethod
     def _digest(job: Job) -> str:
         from signalsight import __version__
+        from signalsight.provenance import build_identity
 
-        text = f"{__version__}|{job.scenario!r}|{job.config!r}"
+        # the code's own hash too: a run kept by an older signalsight is run again
+        build = build_identity(vision=job.config.sensor == "vision")
+        text = f"{__version__}|{build}|{job.scenario!r}|{job.config!r}"
         return hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
 
     def path(self, job: Job) -> Path:

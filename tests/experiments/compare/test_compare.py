@@ -188,3 +188,40 @@ def test_ablation_options_reach_the_evaluation_runs_only_and_key_them(tmp_path):
         Task(spec, "lookahead", 0, "truth", vision=(("miss_rate", 0.1),)).key()
         == Task(spec, "lookahead", 0, "truth").key()
     )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        pytest.param(
+            {"seeds": 1001, "tune_seeds": 2}, "overlaps the tuning seeds", id="seeds-overlap"
+        ),
+        pytest.param(
+            {"names": ["fixed", "delay-based"], "sensor": "vision"},
+            "cannot take camera input",
+            id="vision-cannot-feed",
+        ),
+    ],
+)
+def test_requests_that_cannot_work_are_refused_before_any_run(kwargs, match):
+    from signalsight.experiments.compare.core import check_request
+
+    args = {"names": ["fixed", "lookahead"], "reference": "fixed", **kwargs}
+    with pytest.raises(ValueError, match=match):
+        check_request(args.pop("names"), args.pop("reference"), **args)
+
+
+def test_a_code_change_changes_the_stores_key(monkeypatch):
+    import signalsight.provenance as prov
+    from signalsight.experiments.compare.scenarios import parse_scenarios
+    from signalsight.experiments.compare.tasks import Task
+
+    (spec,) = parse_scenarios("80/20")
+    before = Task(spec, "fixed", 0).key()
+    vision_before = Task(spec, "lookahead", 0, "vision").key()
+    monkeypatch.setattr(prov, "source_hash", lambda: "another-source")
+    assert Task(spec, "fixed", 0).key() != before
+    monkeypatch.undo()
+    monkeypatch.setattr(prov, "model_hash", lambda path=None: "another-model")
+    assert Task(spec, "fixed", 0).key() == before  # the model does not make a truth run
+    assert Task(spec, "lookahead", 0, "vision").key() != vision_before

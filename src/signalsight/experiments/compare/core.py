@@ -93,6 +93,25 @@ def check_request(
         raise ValueError(f"--sensor must be one of {', '.join(SENSORS)}, got {sensor!r}")
     if workers < 0:
         raise ValueError(f"--workers must be >= 0, got {workers}")
+    if tune_seeds and seeds > TUNE_SEED_BASE:
+        last = TUNE_SEED_BASE + tune_seeds - 1
+        raise ValueError(
+            f"--seeds {seeds} (evaluation seeds 0-{seeds - 1}) overlaps the tuning seeds "
+            f"{TUNE_SEED_BASE}-{last}: expected --seeds <= {TUNE_SEED_BASE}"
+        )
+    if sensor == SensorKind.VISION:
+        from signalsight.sim.controllers import get_controller
+
+        blind = [
+            n
+            for n in names
+            if get_controller("fixed" if n == BEST_FIXED else n).camera_input is None
+        ]
+        if blind:
+            raise ValueError(
+                f"--sensor vision: {', '.join(blind)} cannot take camera input (SUMO's own "
+                "detectors only): leave it out of --controllers or use --sensor truth"
+            )
 
 
 def _tune(

@@ -53,6 +53,11 @@ def compare_from_options(
     from signalsight.vision.sensor import VisionConfig
 
     names = [c.strip() for c in o.controllers.split(",") if c.strip()]
+    if o.sensor == "vision" and o.controllers == CompareOptions.controllers:
+        # the default list under the cameras: without the logics that read SUMO's own detectors
+        names = [
+            n for n in names if get_controller(n if n != "best-fixed" else "fixed").camera_input
+        ]
     vision = parse_pairs(o.vision_option, "--vision-option")
     known = {f.name for f in fields(VisionConfig)}
     for key, _ in vision:

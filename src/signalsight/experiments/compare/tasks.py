@@ -2,8 +2,10 @@
 
 A task is plain data (it is pickled to Dask workers). Its key hashes everything its result
 depends on — the scenario (with the content of its files), the controller and its parameters, the
-seed, the sensor, the run length and the package version — so a sweep rerun with the same
-``--out`` skips what it already has.
+seed, the sensor and camera options, the run length, the package version, a hash of the package's
+source, SUMO's versions and (through the cameras) the bundled model's hash — so a sweep rerun
+with the same ``--out`` skips what it already has, and a rerun after any change to the code runs
+again.
 """
 
 from __future__ import annotations
@@ -61,6 +63,8 @@ class Task:
     hires_dir: str | None = None
 
     def key(self) -> str:
+        from signalsight.provenance import build_identity
+
         body = {
             "scenario": self.spec.key(),
             "controller": self.controller,
@@ -70,6 +74,8 @@ class Task:
             "greens_s": None if self.greens_s is None else list(self.greens_s),
             "duration_s": self.duration_s if self.spec.is_ring else None,
             "version": __version__,
+            # what made the row: the code (a hash of the source), SUMO, the detector model
+            "build": build_identity(vision=self.sensor == SensorKind.VISION),
         }
         if self.vision and self.sensor == SensorKind.VISION:
             body["vision"] = [list(p) for p in self.vision]
