@@ -67,7 +67,7 @@ def atspm_command(
     as_json: opt.Json = False,
 ) -> None:
     """ATSPM measures of a hi-res event log, computed by the atspm package (pip install
-    'signalsight[atspm]'): arrivals on green, platoon ratio, split failures, terminations
+    'signalsight\\[atspm]'): arrivals on green, platoon ratio, split failures, terminations
     (gap-out / max-out / force-off), splits, yellow and red actuations; with --out, the Purdue
     Coordination Diagram and a split monitor.
 

@@ -100,7 +100,7 @@ Atspm = Annotated[
         "--atspm/--no-atspm",
         help="Add arrivals on green and split failures (the atspm package, from each run's "
         "hi-res log) and SUMO's truth of them to the rows. Default: on when atspm is installed "
-        "(pip install 'signalsight[atspm]').",
+        "(pip install 'signalsight\\[atspm]').",
         show_default=False,
     ),
 ]
