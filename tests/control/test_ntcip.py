@@ -28,36 +28,37 @@ from pysnmp.proto import api
 
 from signalsight.control.eventlog import MemoryEventLog
 from signalsight.control.guard import GuardConfig
-from signalsight.control.hires import NemaMap
 from signalsight.control.junction import ConflictMatrix, Junction
-from signalsight.control.ntcip import (
+from signalsight.control.nema import NemaMap
+from signalsight.control.ntcip import NtcipSignalHead, supervise
+from signalsight.control.ntcip_agent import NtcipAgent
+from signalsight.control.ntcip_controller import (
+    ControllerConfig,
+    DualRingController,
+    ManualClock,
+    PhaseTiming,
+)
+from signalsight.control.ntcip_loopback import run_loopback
+from signalsight.control.ntcip_objects import (
     UNIT_BACKUP_TIME,
     ControlColumn,
-    NtcipError,
-    NtcipSettings,
-    NtcipSignalHead,
-    NtcipTarget,
     PhaseStatus,
     StatusColumn,
     command_for,
     control_oid,
     mask_phases,
     oid_name,
-    parse_target,
     phase_mask,
-    read_community,
     render_links,
     stage_shown,
     status_oid,
-    supervise,
 )
-from signalsight.control.ntcip_agent import (
-    ControllerConfig,
-    DualRingController,
-    ManualClock,
-    NtcipAgent,
-    PhaseTiming,
-    run_loopback,
+from signalsight.control.ntcip_snmp import (
+    NtcipError,
+    NtcipSettings,
+    NtcipTarget,
+    parse_target,
+    read_community,
 )
 from signalsight.control.signal import SignalSequencer
 from signalsight.control.state import Decision, Interval, SignalState
@@ -845,7 +846,8 @@ import sys, time
 from signalsight.control.controllers import FixedTimeController
 from signalsight.control.guard import GuardConfig
 from signalsight.control.junction import ConflictMatrix, Junction
-from signalsight.control.ntcip import NtcipSettings, NtcipSignalHead, parse_target, supervise
+from signalsight.control.ntcip import NtcipSignalHead, supervise
+from signalsight.control.ntcip_snmp import NtcipSettings, parse_target
 from signalsight.control.signal import SignalSequencer
 from signalsight.control.timing import TimingRules
 from signalsight.traffic.measurements import Measurements

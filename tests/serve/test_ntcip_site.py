@@ -13,9 +13,10 @@ import pytest
 pytest.importorskip("pysnmp")
 
 from signalsight.cli import main
-from signalsight.control.hires import NemaMap
-from signalsight.control.ntcip import NtcipSettings, NtcipTarget
-from signalsight.control.ntcip_agent import ControllerConfig, ManualClock, NtcipAgent
+from signalsight.control.nema import NemaMap
+from signalsight.control.ntcip_agent import NtcipAgent
+from signalsight.control.ntcip_controller import ControllerConfig, ManualClock
+from signalsight.control.ntcip_snmp import NtcipSettings, NtcipTarget
 from signalsight.serve.config import ConfigError, config_from_mapping, with_head
 from signalsight.serve.engine import LiveJunction
 from signalsight.serve.store import SqliteStore

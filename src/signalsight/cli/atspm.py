@@ -74,7 +74,8 @@ def atspm_command(
     Examples: signalsight simulate --group 80/20 --controller actuated --sensor truth
     --hires-log run.csv; signalsight atspm run.csv --out atspm/ --json
     """
-    from signalsight.experiments.atspm_measures import AtspmOptions, compute, write_outputs
+    from signalsight.experiments.atspm_figures import write_outputs
+    from signalsight.experiments.atspm_measures import AtspmOptions, compute
     from signalsight.experiments.parsing import parse_ints
     from signalsight.provenance import provenance
 

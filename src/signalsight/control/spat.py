@@ -2,7 +2,7 @@
 in which it next changes.
 
 A *signal group* is one signal link (one character of the junction's link string), numbered
-``1 … n`` in link order; each also carries its NEMA phase (:class:`~signalsight.control.hires.
+``1 … n`` in link order; each also carries its NEMA phase (:class:`~signalsight.control.nema.
 NemaMap`'s ``link_phase``), so that a receiver keyed on phases can group them. Its state is
 J2735's ``MovementPhaseState`` (SAE J2735 (2016), DE_MovementPhaseState): ``G`` is
 ``protected-Movement-Allowed`` (6), ``g`` ``permissive-Movement-Allowed`` (5), ``y`` after ``G``

@@ -13,15 +13,14 @@ tables back and summarises them per phase:
 * splits: each phase's green, yellow and red clearance durations from ``atspm``'s ``timeline``
   (its ``splits`` table is MAXTIME-only).
 
-It also draws the Purdue Coordination Diagram and a split monitor from the log and those tables.
+:mod:`signalsight.experiments.atspm_figures` draws the Purdue Coordination Diagram and a split
+monitor from the log and those tables.
 """
 
 from __future__ import annotations
 
-import itertools
-import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,9 +35,7 @@ __all__ = [
     "AtspmResult",
     "compute",
     "cross_check",
-    "draw_pcd",
-    "draw_split_monitor",
-    "write_outputs",
+    "phases_of",
 ]
 
 _TABLES = (
@@ -236,7 +233,7 @@ def compute(
     return AtspmResult(log, options, travel, tables, summary, cfg, raw, truth=doc.get("truth"))
 
 
-def _phases(raw: pd.DataFrame) -> list[int]:
+def phases_of(raw: pd.DataFrame) -> list[int]:
     return sorted({int(p) for p in raw.loc[raw["EventId"] == 1, "Parameter"].unique()})
 
 
@@ -245,7 +242,7 @@ def _summary(tables: Mapping[str, pd.DataFrame], raw: pd.DataFrame) -> dict[str,
     pr, sf = tables.get("platoon_ratio"), tables.get("split_failures")
     term, yr, tl = tables.get("terminations"), tables.get("yellow_red"), tables.get("timeline")
     span_s = (raw["TimeStamp"].max() - raw["TimeStamp"].min()).total_seconds()
-    for phase in _phases(raw):
+    for phase in phases_of(raw):
         row: dict[str, Any] = {}
         if pr is not None and not pr.empty and (pr["Phase"] == phase).any():
             p = pr[pr["Phase"] == phase]
@@ -350,177 +347,3 @@ def cross_check(result: AtspmResult, truth: Mapping[str, Any]) -> dict[str, Any]
         else round(100 * (sfr - sfr_t), 2),
         "phases": phases,
     }
-
-
-# -- figures ---------------------------------------------------------------------------------
-
-
-def _intervals(raw: pd.DataFrame, phase: int) -> list[tuple[float, str]]:
-    """(seconds from the log's start, "G" | "y" | "r") at each of the phase's changes."""
-    t0 = raw["TimeStamp"].min()
-    codes = {1: "G", 8: "y", 10: "r"}
-    ev = raw[(raw["Parameter"] == phase) & raw["EventId"].isin(list(codes))]
-    return [
-        ((ts - t0).total_seconds(), codes[int(c)])
-        for ts, c in zip(ev["TimeStamp"], ev["EventId"], strict=True)
-    ]
-
-
-def _footer(fig: Any, result: AtspmResult) -> None:
-    from signalsight import __version__
-
-    fig.text(
-        0.01,
-        0.005,
-        f"signalsight atspm {result.log.name} (signalsight {__version__}; atspm "
-        f"{_atspm_version()}); arrivals shifted {result.travel_s:g} s",
-        fontsize=7,
-        color="0.35",
-    )
-
-
-def _atspm_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("atspm")
-    except PackageNotFoundError:
-        return "?"
-
-
-def draw_pcd(
-    result: AtspmResult, path: str | Path, phases: Sequence[int] | None = None, label: str = ""
-) -> Path:
-    """The Purdue Coordination Diagram: per cycle (each begin of green), the seconds into the
-    cycle of every advance-detector actuation (shifted by the travel time), over the green,
-    yellow and red of the phase."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    raw, cfg = result.raw, result.detector_config
-    t0 = raw["TimeStamp"].min()
-    phases = list(phases or _phases(raw))
-    fig, axes = plt.subplots(len(phases), 1, figsize=(9, 2.6 * len(phases)), squeeze=False)
-    for ax, phase in zip(axes[:, 0], phases, strict=True):
-        changes = _intervals(raw, phase)
-        starts = [t for t, c in changes if c == "G"]
-        if len(starts) < 2:
-            ax.set_title(f"phase {phase}: fewer than two cycles")
-            continue
-        for a, b in itertools.pairwise(starts):
-            y_at = next((t for t, c in changes if c == "y" and a < t < b), b)
-            r_at = next((t for t, c in changes if c == "r" and a < t < b), b)
-            ax.vlines(a, 0, y_at - a, color="tab:green", lw=2)
-            ax.vlines(a, y_at - a, r_at - a, color="gold", lw=2)
-            ax.vlines(a, r_at - a, b - a, color="tab:red", lw=2, alpha=0.5)
-        channels = set(
-            cfg.loc[(cfg["Function"] == "Advance") & (cfg["Phase"] == phase), "Parameter"]
-        )
-        on = raw[(raw["EventId"] == 82) & raw["Parameter"].isin(list(channels))]
-        ts = [(t - t0).total_seconds() + result.travel_s for t in on["TimeStamp"]]
-        xs, ys = [], []
-        for t in ts:
-            k = max((i for i, s in enumerate(starts) if s <= t), default=None)
-            if k is None or k + 1 >= len(starts):
-                continue
-            xs.append(starts[k])
-            ys.append(t - starts[k])
-        ax.scatter(xs, ys, s=6, color="black", zorder=3, label="arrivals (advance detector)")
-        aog = result.summary.get(str(phase), {}).get("aog")
-        title = f"phase {phase}"
-        if aog is not None:
-            title += f": arrivals on green {100 * aog:.1f} %"
-        ax.set_title(title, fontsize=10)
-        ax.set_ylabel("s into cycle")
-    axes[-1, 0].set_xlabel("cycle start, s from the log's start")
-    fig.suptitle(f"Purdue Coordination Diagram: {label}".strip(": "), fontsize=11)
-    fig.tight_layout(rect=(0, 0.02, 1, 1))
-    _footer(fig, result)
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
-
-
-def draw_split_monitor(
-    result: AtspmResult, path: str | Path, phases: Sequence[int] | None = None, label: str = ""
-) -> Path:
-    """The split monitor: every green of each phase over time, marked by how it ended."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    raw = result.raw
-    t0 = raw["TimeStamp"].min()
-    phases = list(phases or _phases(raw))
-    marks = {
-        4: ("gap-out", "tab:green", "o"),
-        5: ("max-out", "tab:red", "^"),
-        6: ("force-off", "tab:blue", "s"),
-    }
-    fig, axes = plt.subplots(len(phases), 1, figsize=(9, 2.2 * len(phases)), squeeze=False)
-    for ax, phase in zip(axes[:, 0], phases, strict=True):
-        ev = raw[raw["Parameter"] == phase].sort_values("TimeStamp", kind="stable")
-        begin = None
-        seen: set[int] = set()
-        for ts, code in zip(ev["TimeStamp"], ev["EventId"], strict=True):
-            t = (ts - t0).total_seconds()
-            if code == 1:
-                begin = t
-            elif code in marks and begin is not None:
-                name, colour, m = marks[int(code)]
-                ax.scatter(
-                    begin,
-                    t - begin,
-                    color=colour,
-                    marker=m,
-                    s=14,
-                    label=None if code in seen else name,
-                )
-                seen.add(int(code))
-                begin = None
-        ax.set_title(f"phase {phase}", fontsize=10)
-        ax.set_ylabel("green, s")
-        if seen:
-            ax.legend(fontsize=8, loc="upper right")
-    axes[-1, 0].set_xlabel("green start, s from the log's start")
-    fig.suptitle(f"Split monitor: {label}".strip(": "), fontsize=11)
-    fig.tight_layout(rect=(0, 0.02, 1, 1))
-    _footer(fig, result)
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
-
-
-def write_outputs(
-    result: AtspmResult,
-    out_dir: str | Path,
-    label: str = "",
-    phases: Sequence[int] | None = None,
-) -> list[Path]:
-    """``atspm``'s tables as CSV, the summary as JSON, and the two figures, into ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, df in result.tables.items():
-        if not df.empty:
-            p = out / f"{name}.csv"
-            df.to_csv(p, index=False)
-            written.append(p)
-    known = set(_phases(result.raw))
-    unknown = sorted(set(phases or ()) - known)
-    if unknown:
-        raise ValueError(
-            f"--phases {unknown} have no greens in the log: expected some of {sorted(known)}"
-        )
-    written.append(draw_pcd(result, out / "pcd.png", phases, label=label))
-    written.append(draw_split_monitor(result, out / "split_monitor.png", phases, label=label))
-    result.written = [*written, out / "atspm.json"]
-    (out / "atspm.json").write_text(json.dumps(result.to_dict(), indent=1) + "\n", encoding="utf-8")
-    return result.written

@@ -15,7 +15,7 @@ def describe_junction(net_file: Path, tls_id: str | None = None) -> dict[str, An
     the hi-res log's map of it (stages as NEMA phases, lanes as detector channels)."""
     import sumolib
 
-    from signalsight.control.hires import NemaMap
+    from signalsight.control.nema import NemaMap
     from signalsight.sim.junction import read_junction
 
     j = read_junction(net_file, tls_id)

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from signalsight.control.junction import Junction
-from signalsight.control.ntcip import NtcipSettings, parse_target, read_community
+from signalsight.control.ntcip_snmp import NtcipSettings, parse_target, read_community
 from signalsight.control.timing import TimingRules
 from signalsight.serve.camera_config import (
     CameraConfig,

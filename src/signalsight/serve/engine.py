@@ -38,7 +38,8 @@ from pathlib import Path
 from typing import Any
 
 from signalsight.control.controllers import FixedTimeController, WebsterController
-from signalsight.control.hires import HiResRecorder, NemaMap, Termination
+from signalsight.control.hires import HiResRecorder, green_termination, sidecar_doc
+from signalsight.control.nema import NemaMap
 from signalsight.control.spat import GroupClock, guard_deadlines, spat
 from signalsight.control.state import Interval, SignalState
 from signalsight.serve.config import ServeConfig
@@ -204,17 +205,9 @@ class LiveJunction:
             return
         seq = self.site.sequencer
         guard = seq.guard
-        termination = None
-        if before.interval is Interval.GREEN and not seq.state.is_green(before.stage):
-            at_max = t_s >= guard.green_deadline_s(before) - 1e-6
-            inner = getattr(self.site.watched, "controller", None)
-            planned = isinstance(inner, (FixedTimeController, WebsterController))
-            if at_max:
-                termination = Termination.MAX_OUT
-            elif planned or guard.in_fallback:
-                termination = Termination.FORCE_OFF
-            else:
-                termination = Termination.GAP_OUT
+        inner = getattr(self.site.watched, "controller", None)
+        planned = isinstance(inner, (FixedTimeController, WebsterController)) or guard.in_fallback
+        termination = green_termination(before, seq.state, t_s, guard, planned=planned)
         rec.signal(t_s, guard.last_links, termination)
         take = getattr(self._detectors, "take_edges", None)
         if take is not None:
@@ -266,13 +259,13 @@ class LiveJunction:
         j = self.site.junction
         device = self.hires.device_id if self.hires is not None else DEVICE_ID
         return {
-            "format": "signalsight hi-res map 1",
-            "source": f"signalsight serve: {self.config.name}",
-            "device_id": device,
-            "start": self.origin_utc.replace(tzinfo=None).isoformat(),
-            "nema": nema.to_dict(),
-            "detector_config": nema.detector_config(device),
-            "lane_speed_ms": dict(self._lane_speed_ms),
+            **sidecar_doc(
+                nema,
+                device_id=device,
+                start=self.origin_utc.replace(tzinfo=None),
+                lane_speed_ms=self._lane_speed_ms,
+                source=f"signalsight serve: {self.config.name}",
+            ),
             "signal_groups": [
                 {
                     "signal_group": i + 1,

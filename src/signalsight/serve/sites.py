@@ -33,8 +33,8 @@ from signalsight.control.eventlog import EventLog
 from signalsight.control.guard import GuardConfig
 from signalsight.control.heads import DryRunSignalHead
 from signalsight.control.health import CheckedMeasurements, HealthConfig, HealthMonitor
-from signalsight.control.hires import DEFAULT_ADVANCE_M, DEFAULT_PRESENCE_M, NemaMap
 from signalsight.control.junction import Junction
+from signalsight.control.nema import DEFAULT_ADVANCE_M, DEFAULT_PRESENCE_M, NemaMap
 from signalsight.control.ntcip import NtcipSignalHead, supervise
 from signalsight.control.signal import SignalSequencer
 from signalsight.control.watchdog import WatchedController

@@ -18,6 +18,7 @@ ground truth that ``signalsight atspm`` 's arrivals on green and split failures 
 
 from __future__ import annotations
 
+import bisect
 import datetime as dt
 import math
 from collections.abc import Mapping
@@ -27,16 +28,14 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from signalsight.control.hires import (
-    DEFAULT_ADVANCE_M,
     DEFAULT_START,
     HiResRecorder,
-    NemaMap,
     Termination,
-    phase_colour,
     write_hires,
     write_sidecar,
 )
 from signalsight.control.junction import GREEN_CHARS
+from signalsight.control.nema import DEFAULT_ADVANCE_M, NemaMap, phase_colour
 
 if TYPE_CHECKING:
     from signalsight.sim.setup import Prepared
@@ -61,30 +60,52 @@ def nema_map_for(
     return NemaMap.from_junction(prepared.junction, lane_lengths_m=lengths, advance_m=advance_m)
 
 
+@dataclass(frozen=True)
+class _OnLane:
+    """One vehicle on an approach lane after a step: metres of the lane still ahead of its front,
+    its length, speed and the time it has lost so far (SUMO's ``timeLoss``)."""
+
+    vid: str
+    to_go_m: float
+    length_m: float
+    speed_ms: float
+    time_loss_s: float
+
+
+def _read_lanes(sumo: ModuleType, lengths: Mapping[str, float]) -> dict[str, list[_OnLane]]:
+    """Every vehicle on the detector lanes, read once a step for the detectors and the truth."""
+    v = sumo.vehicle
+    return {
+        lane: [
+            _OnLane(
+                vid,
+                length - float(v.getLanePosition(vid)),
+                float(v.getLength(vid)),
+                float(v.getSpeed(vid)),
+                float(v.getTimeLoss(vid)),
+            )
+            for vid in sumo.lane.getLastStepVehicleIDs(lane)
+        ]
+        for lane, length in lengths.items()
+    }
+
+
 class _SumoDetectors:
     """Each channel's occupancy from SUMO's vehicles (the truth sensor's loops), with each edge's
     time interpolated inside the step from the vehicle's speed (as SUMO's own induction loops
     do), so the log is not quantised to the step."""
 
-    def __init__(self, sumo: ModuleType, nema: NemaMap, step_s: float) -> None:
-        self.sumo = sumo
+    def __init__(self, nema: NemaMap, step_s: float) -> None:
         self.step_s = step_s
         self.channels = [(d.channel, d.lane, d.near_m, d.far_m) for d in nema.detectors]
-        self.lane_length = {
-            lane: float(sumo.lane.getLength(lane)) for _, lane, _, _ in self.channels
-        }
         self._on: dict[int, bool] = {}
 
-    def read(self, t_s: float) -> list[tuple[float, int, bool]]:
+    def read(self, t_s: float, lanes: Mapping[str, list[_OnLane]]) -> list[tuple[float, int, bool]]:
         """The edges in the step that ended at ``t_s``: ``(time, channel, on)``, in time order."""
-        v = self.sumo.vehicle
-        spans: dict[str, list[tuple[float, float, float]]] = {}
-        for lane, length in self.lane_length.items():
-            out = []
-            for vid in self.sumo.lane.getLastStepVehicleIDs(lane):
-                front = length - float(v.getLanePosition(vid))
-                out.append((front, front + float(v.getLength(vid)), float(v.getSpeed(vid))))
-            spans[lane] = out
+        spans = {
+            lane: [(c.to_go_m, c.to_go_m + c.length_m, c.speed_ms) for c in cars]
+            for lane, cars in lanes.items()
+        }
         edges = []
         for ch, lane, near, far in self.channels:
             inside = [(f, r, sp) for f, r, sp in spans[lane] if f < far and r > near]
@@ -121,23 +142,20 @@ class ArrivalTruth:
     _seen: dict[str, dict[str, tuple[float, float, float, float, float]]] = field(
         default_factory=dict
     )
-    _length: dict[str, float] = field(default_factory=dict)
     _lane_green: dict[str, list[tuple[float, bool]]] = field(default_factory=dict)
     _on_lane: dict[str, set[str]] = field(default_factory=dict)
     _open: dict[int, dict[str, Any]] = field(default_factory=dict)
+    _last_green: dict[int, dict[str, Any]] = field(default_factory=dict)  # its red start to come
 
-    def observe(self, sumo: ModuleType, t_s: float) -> None:
+    def observe(self, t_s: float, lanes: Mapping[str, list[_OnLane]]) -> None:
         """The vehicles on the lanes at ``t_s`` (after a step)."""
-        v = sumo.vehicle
         for lane, phase in self.lanes.items():
-            ids = set(sumo.lane.getLastStepVehicleIDs(lane))
+            cars = lanes.get(lane, [])
+            ids = {c.vid for c in cars}
             seen = self._seen.setdefault(lane, {})
-            length = self._length.setdefault(lane, float(sumo.lane.getLength(lane)))
-            for vid in ids:
-                loss = float(v.getTimeLoss(vid))
-                entry = seen[vid][0] if vid in seen else loss
-                to_go = length - float(v.getLanePosition(vid))
-                seen[vid] = (entry, loss, t_s, to_go, float(v.getSpeed(vid)))
+            for c in cars:
+                entry = seen[c.vid][0] if c.vid in seen else c.time_loss_s
+                seen[c.vid] = (entry, c.time_loss_s, t_s, c.to_go_m, c.speed_ms)
             for vid in self._on_lane.get(lane, set()) - ids:  # crossed in the last step
                 entry, loss, last_s, to_go, speed = seen.pop(vid)
                 # when, in the step, it crossed: its last distance to go at its last speed
@@ -171,11 +189,8 @@ class ArrivalTruth:
         v = sumo.vehicle
         for phase, colour in phase_colour.items():
             is_green = colour == "G"
-            if colour == "r":
-                for g in reversed(self.greens):
-                    if g["phase"] == phase:
-                        g.setdefault("red_s", t_s)
-                        break
+            if colour == "r" and phase in self._last_green:
+                self._last_green[phase].setdefault("red_s", t_s)
             open_ = self._open.get(phase)
             if is_green and open_ is None:
                 queued = {
@@ -193,24 +208,20 @@ class ArrivalTruth:
                     if p == phase
                     for vid in self._on_lane.get(lane, set())
                 }
-                self.greens.append(
-                    {
-                        "phase": phase,
-                        "start_s": open_["start_s"],
-                        "end_s": t_s,
-                        "queued": len(open_["queued"]),
-                        "left_behind": len(open_["queued"] & left),
-                    }
-                )
+                self._last_green[phase] = {
+                    "phase": phase,
+                    "start_s": open_["start_s"],
+                    "end_s": t_s,
+                    "queued": len(open_["queued"]),
+                    "left_behind": len(open_["queued"] & left),
+                }
+                self.greens.append(self._last_green[phase])
                 del self._open[phase]
 
     def _green_at(self, lane: str, t_s: float) -> bool:
-        state = False
-        for t, g in self._lane_green.get(lane, []):
-            if t > t_s + 1e-9:
-                break
-            state = g
-        return state
+        history = self._lane_green.get(lane, [])
+        k = bisect.bisect_right(history, t_s + 1e-9, key=lambda change: change[0])
+        return history[k - 1][1] if k else False
 
     @staticmethod
     def _residual(green: Mapping[str, Any], arrivals: list[dict[str, Any]]) -> int:
@@ -279,7 +290,7 @@ class HiResFeed:
         self.recorder = HiResRecorder(self.nema, device_id=device_id, start=start)
         self.plan_based = plan_based
         self.vision = vision
-        self._sumo_det = None if vision is not None else _SumoDetectors(sumo, self.nema, step_s)
+        self._sumo_det = None if vision is not None else _SumoDetectors(self.nema, step_s)
         if vision is not None:
             from signalsight.sim.vision_loop import detector_zones
 
@@ -291,6 +302,7 @@ class HiResFeed:
         self._shown = ""
         lanes = {d.lane: d.phase for d in self.nema.detectors}
         self._lane_speed_ms = {lane: float(sumo.lane.getMaxSpeed(lane)) for lane in lanes}
+        self._lane_length = {lane: float(sumo.lane.getLength(lane)) for lane in lanes}
         self.truth = ArrivalTruth(lanes) if truth else None
         self._lane_links = {
             lane: [i for i, ln in enumerate(prepared.junction.link_lanes) if ln == lane]
@@ -322,22 +334,22 @@ class HiResFeed:
             }
             self.truth.signal(self.sumo, t_s, green, colours)
 
-    def termination_of_ours(self, at_max: bool) -> Termination:
-        if at_max:
-            return Termination.MAX_OUT
-        return Termination.FORCE_OFF if self.plan_based else Termination.GAP_OUT
-
     def after_step(self, t_s: float) -> None:
         """The detectors' state at ``t_s`` (after SUMO's step), and the truth."""
         rec = self.recorder
+        lanes = (
+            _read_lanes(self.sumo, self._lane_length)
+            if self._sumo_det is not None or self.truth is not None
+            else {}
+        )
         if self._sumo_det is not None:
-            for t, channel, on in self._sumo_det.read(t_s):
+            for t, channel, on in self._sumo_det.read(t_s, lanes):
                 rec.detector(t, channel, on)
         elif self.vision is not None:
             for t, channel, on in self.vision.sensor.take_edges():
                 rec.detector(t, channel, on)
         if self.truth is not None:
-            self.truth.observe(self.sumo, t_s)
+            self.truth.observe(t_s, lanes)
 
     def write(self, path: str | Path, end_s: float) -> Path:
         """The log at ``path``, and beside it its map (:func:`~signalsight.control.hires.

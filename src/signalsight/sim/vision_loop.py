@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from signalsight.control.hires import DetectorChannel
+from signalsight.control.nema import DetectorChannel
 from signalsight.sim.camera_feed import SumoCameraFeed
 from signalsight.sim.cameras import CameraRig, build_camera_rig
 from signalsight.traffic.paper_metrics import counting_accuracy  # its old home: re-exported

@@ -20,7 +20,7 @@ from signalsight.control.controllers import (
 from signalsight.control.eventlog import NULL_LOG, EventLog, JsonlEventLog
 from signalsight.control.guard import GuardConfig
 from signalsight.control.health import CheckedMeasurements, HealthConfig, HealthMonitor
-from signalsight.control.hires import Termination
+from signalsight.control.hires import Termination, green_termination
 from signalsight.control.signal import Interval, SignalSequencer, SignalState
 from signalsight.control.watchdog import WatchedController
 from signalsight.sim.approach_eval import ApproachErrors
@@ -241,11 +241,9 @@ class Wiring:
 
     def _hires_signal(self, hires: HiResFeed, t: float, before: SignalState) -> None:
         """Our light changed at ``t``: to the hi-res log, with why a green ended."""
-        termination = None
-        if before.interval is Interval.GREEN and not self.sequencer.state.is_green(before.stage):
-            deadline = self.sequencer.guard.green_deadline_s(before)
-            termination = hires.termination_of_ours(t >= deadline - 1e-6)
-        hires.signal(t, self.head.last_state, termination)
+        seq = self.sequencer
+        why = green_termination(before, seq.state, t, seq.guard, planned=hires.plan_based)
+        hires.signal(t, self.head.last_state, why)
 
     def _calls(self, measured: CheckedMeasurements) -> frozenset[int] | None:
         """The stages with demand, for the guard's service bound: a vehicle in view on one of
