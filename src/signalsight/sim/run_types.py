@@ -126,6 +126,14 @@ class RunConfig:
             raise ValueError(
                 f"--hires-log must name a .csv or .parquet file, got {self.hires_log!r}"
             )
+        if self.hires_log is not None and str(self.hires_log).lower().endswith(".parquet"):
+            import importlib.util
+
+            if importlib.util.find_spec("pyarrow") is None:  # say so before the run, not after
+                raise ValueError(
+                    "--hires-log *.parquet needs pyarrow: pip install 'signalsight[atspm]', "
+                    "or name a .csv"
+                )
 
 
 @dataclass(frozen=True)
