@@ -12,7 +12,7 @@ from signalsight.control.controllers import (
 )
 from signalsight.control.signal import HOLD, Decision, Interval, SignalSequencer, SignalState
 from signalsight.control.timing import TimingRules
-from signalsight.traffic.measurements import Measurements
+from signalsight.traffic.measurements import LaneApproach, Measurements
 from signalsight.traffic.webster import plan_greens
 
 ROADS = (("n", "s"), ("e", "w"))
@@ -236,3 +236,26 @@ def test_smart_demand_survives_vehicles_leaving_the_view_by_changing_lanes():
     _drive_measured(ctl, measure, 300)
     plans = [h for h in ctl.history if h.plan is not None]
     assert plans and all(f >= 0 for h in plans for f in h.flows_veh_h if f is not None)
+
+
+def test_max_pressure_as_resco_counts_the_stopped_vehicles_and_no_exit_lane():
+    """RESCO's max-pressure at a single junction: each approach's stopped vehicles (queued or
+    pulling away), no downstream term; a sensor that cannot tell stopped gives its halted."""
+    ctl = MaxPressureController(
+        MaxPressureConfig(MOVES, hold_s=5.0, queue="stopped", downstream=False)
+    )
+    state = SignalState(0, Interval.GREEN, 0.0)
+    # e: 9 vehicles in view but 1 stopped; n: 2 stopped; the exit w_out (full) does not count
+    approach = {
+        "e": LaneApproach(halted_veh=1, stopped_veh=1),
+        "n": LaneApproach(halted_veh=0, stopped_veh=2),
+        "w": LaneApproach(halted_veh=3),  # no stopped count: its halted vehicles
+    }
+    m = Measurements(
+        6.0, 5.8, {}, queue_veh={"e": 9, "n": 2, "w": 3, "e_out": 7}, approach=approach
+    )
+    assert ctl.decide(6.0, m, state) == Decision(True, 2)  # w (3) > n (2) > e (1)
+    varaiya = MaxPressureController(MaxPressureConfig(MOVES, hold_s=5.0))
+    assert varaiya.decide(6.0, m, state) == Decision(True, 1)  # e's 9 in view lead there
+    with pytest.raises(ValueError, match="queue must be one of vehicles, stopped"):
+        MaxPressureConfig(MOVES, queue="waiting")

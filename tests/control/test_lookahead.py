@@ -206,3 +206,21 @@ def test_lane_approach_rejects_impossible_values():
         LaneApproach(occupancy=1.5)
     assert math.isinf(LaneApproach().since_crossing_s)
     assert Approaching(20.0, 0.0).eta_s == 20.0  # a crawl counts as 1 m/s
+
+
+def test_with_a_decision_step_the_search_ends_greens_only_on_decisions():
+    """RESCO's 10 s decision step: end now or at a later decision; a planned green ends on one."""
+    c = _controller(decision_s=10.0, max_green_s=60.0)
+    assert c._extensions(0, {"a": [0.0, 1.0, 2.5], "b": []}, 35.0) == [0.0, 10.0, 20.0, 30.0]
+    assert c._on_decision(12.0) == 20.0 and c._on_decision(20.0) == 20.0
+    free = _controller()
+    assert free._on_decision(12.0) == 12.0
+    with pytest.raises(ValueError, match="decision_s must be > 0 s"):
+        _controller(decision_s=0.0)
+
+
+def test_with_a_decision_step_a_short_queue_waits_for_the_next_decision_not_forever():
+    # a long queue on b and a 3-vehicle tail on a: ending now beats holding 10 s for the tail
+    c = _controller(decision_s=10.0)
+    m = _m(10.0, a=_moving((8.0, 13.0)), b=LaneApproach(halted_veh=8))
+    assert c.decide(10.0, m, SignalState(0, Interval.GREEN, 0.0)).end_green

@@ -29,3 +29,14 @@ def test_trip_metrics_count_after_the_warmup_with_departure_delays(tmp_path):
     assert m.mean_speed_kmh == pytest.approx((10.0 + 5.0) / 2 * 3.6)
     assert m.throughput_veh_h == pytest.approx(5 / 100.0 * 3600.0)
     assert m.p95_time_loss_s >= 40.0
+
+
+def test_resco_delay_counts_every_vehicle_of_the_run_as_rescos_readxml(tmp_path):
+    """RESCO's average trip delay (its utils/readXML.py): timeLoss + departDelay of every
+    vehicle, warm-up included; one never inserted counts from its scheduled departure on."""
+    path = tmp_path / "tripinfo.xml"
+    path.write_text(TRIPS)
+    m = trip_metrics(path, measured_from_s=100.0, end_s=200.0, stop_line_passes=5)
+    assert m.vehicles == 4
+    assert m.resco_delay_s == pytest.approx((12.0 + 22.0 + 40.0 + 50.0) / 4)
+    assert m.mean_time_loss_s != pytest.approx(m.resco_delay_s)  # the warm-up is left out there

@@ -38,7 +38,8 @@ TuneSeeds = Annotated[
     typer.Option(
         "--tune-seeds",
         help=f"Tuning seeds 1000 .. 1000+M-1 for {', '.join(TUNED)} (each searches a "
-        "24-setting grid); 0: no tuning.",
+        "24-setting grid); 0: no tuning, each controller runs with its defaults (under "
+        "--rules resco, RESCO's settings).",
     ),
 ]
 Reference = Annotated[
@@ -48,8 +49,8 @@ Metric = Annotated[
     str | None,
     typer.Option(
         "--metric",
-        help="Row key to compare (default: sumo_time_loss_per_pass_s on the rings, "
-        "mean_time_loss_s elsewhere).",
+        help="What to compare: " + opt.METRIC_HELP + " (default: sumo_time_loss_per_pass_s on "
+        "the rings, mean_time_loss_s elsewhere).",
     ),
 ]
 Workers = Annotated[
@@ -122,13 +123,16 @@ def compare_command(
     controller_option: ControllerOption = None,
     hires_log: HiresDir = None,
     atspm: Atspm = None,  # type: ignore[assignment]
+    rules: opt.Rules = "paper",
     quiet: opt.Quiet = False,
     as_json: opt.Json = False,
 ) -> None:
     """Every controller on every scenario over many seeds: tuned baselines, bootstrap CIs,
     paired differences to a reference with Holm's correction, on Dask.
 
-    Example: signalsight compare --scenarios paper,four-arm --seeds 10 --out cmp/
+    Examples: signalsight compare --scenarios paper,four-arm --seeds 10 --out cmp/;
+    signalsight compare --scenarios resco.toml --controllers fixed,max-pressure,lookahead
+    --rules resco --metric resco-delay --tune-seeds 0 --seeds 10 --out resco/
     """
     from signalsight.experiments.compare.options import CompareOptions, compare_from_options
     from signalsight.experiments.compare.report import atspm_rich_table, rich_table
@@ -165,4 +169,6 @@ def compare_command(
             f"tuned {key}: {info['setting']} (score {info['score']:.2f}, "
             f"{info['tried']} of {info['grid_size']} settings)"
         )
+    if result.rules != "paper":
+        console.print(f"rules: {result.rules}")
     console.print(f"wall time {result.wall_s:.1f} s")

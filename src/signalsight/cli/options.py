@@ -133,6 +133,21 @@ Formula = Annotated[
 DRIVERS_HELP = "Ring drivers: " + _described(tuple(DRIVERS), _DRIVER_NOTES) + "."
 Drivers = Annotated[str, typer.Option("--drivers", help=DRIVERS_HELP)]
 Sensor = Annotated[str, typer.Option("--sensor", help=SENSOR_HELP)]
+Rules = Annotated[
+    str,
+    typer.Option(
+        "--rules",
+        help="Whose conventions the runs follow: 'paper' (ours: 0.2 s steps, a decision every "
+        "step, the program's ambers of >= 3 s) or 'resco' (the RESCO benchmark's, as its code "
+        "sets them: 1 s steps, a decision every 10 s, 3 s yellow, no all-red, no teleporting, "
+        "200 m of view, fixed = the scenario's own program; SUMO junctions, truth sensor).",
+    ),
+]
+METRIC_HELP = (
+    "'resco-delay' (RESCO's average trip delay: timeLoss + departDelay over every vehicle of "
+    "the run, a vehicle never inserted counting from its scheduled departure to the end), or a "
+    "row key such as mean_time_loss_s, p95_time_loss_s, mean_stops"
+)
 SensorOrBoth = Annotated[
     str,
     typer.Option(

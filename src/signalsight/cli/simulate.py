@@ -106,6 +106,15 @@ TlsStates = Annotated[
         "(implies --check-tls-states).",
     ),
 ]
+Metric = Annotated[
+    str | None,
+    typer.Option(
+        "--metric",
+        help="The headline measure, printed first and as 'metric' in --json: "
+        + opt.METRIC_HELP
+        + " (default: sumo_time_loss_per_pass_s on the rings, mean_time_loss_s on a net).",
+    ),
+]
 HiresLog = Annotated[
     Path | None,
     typer.Option(
@@ -150,6 +159,8 @@ def simulate(
     check_tls_states: CheckTlsStates = False,
     tls_states: TlsStates = None,
     hires_log: HiresLog = None,
+    rules: opt.Rules = "paper",
+    metric: Metric = None,
     as_json: opt.Json = False,
 ) -> None:
     """Simulate one scenario under one controller: the paper's rings or your SUMO junction.
@@ -157,7 +168,9 @@ def simulate(
     Examples: signalsight simulate --group 80/20 --controller actuated --sensor truth --json;
     signalsight simulate --sumocfg my.sumocfg --controller max-pressure --warmup 300;
     signalsight simulate --sumocfg my.sumocfg --additional detectors.add.xml --check-tls-states;
-    signalsight simulate --group 80/20 --controller smart --sensor truth --hires-log run.csv
+    signalsight simulate --group 80/20 --controller smart --sensor truth --hires-log run.csv;
+    signalsight simulate --sumocfg cologne1.sumocfg --controller max-pressure --sensor truth
+    --rules resco --metric resco-delay
 
     Safety: every signal change passes the guard. Every link that loses its right of way \
 (including protected to permitted, G to g) shows yellow (>= 4 s), then red; a green starts \
@@ -231,6 +244,7 @@ _NET_KEYS = (
     "vehicles_waiting_to_enter",
     "mean_time_loss_s",
     "p95_time_loss_s",
+    "resco_delay_s",
     "mean_waiting_time_s",
     "mean_stops",
     "mean_speed_kmh",
@@ -253,7 +267,15 @@ def _print_row(row: dict[str, Any], ring: bool) -> None:
     t = Table(title=title, title_justify="left")
     t.add_column("measure")
     t.add_column("value", justify="right")
+    headline = row.get("metric")
+    if headline:  # the --metric first, then the rest
+        value = row.get("metric_value")
+        t.add_row(
+            f"[bold]{headline}[/bold]", f"{value:.3f}" if isinstance(value, float) else str(value)
+        )
     for key in _RING_KEYS if ring else _NET_KEYS:
+        if key == headline:
+            continue
         value = row.get(key)
         if value is None and key.startswith("paper_"):
             continue

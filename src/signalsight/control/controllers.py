@@ -380,11 +380,20 @@ class MaxPressureConfig:
         hold_s: the shortest green before the controller looks for a stage of higher pressure
             (the sequencer's minimum green applies too).
         max_green_s: end a green here for the best other stage (``None``: the rules' maximum).
+        queue: what an approach lane's queue counts: ``vehicles`` (every vehicle in view,
+            Varaiya's queue) or ``stopped`` (the vehicles in view that have stopped on their
+            way, still queued or pulling away, as RESCO's max-pressure counts them; a sensor that
+            cannot tell gives its halted vehicles). An exit lane counts every vehicle in view.
+        downstream: subtract the exit lanes' queues (Varaiya's pressure); ``False``: the
+            approach queues alone, as RESCO's max-pressure does where no other signal lies
+            downstream (its single junctions).
     """
 
     movements: tuple[tuple[tuple[str, str], ...], ...]
     hold_s: float = 5.0
     max_green_s: float | None = None
+    queue: str = "vehicles"
+    downstream: bool = True
 
     def __post_init__(self) -> None:
         if len(self.movements) < 2 or any(not m for m in self.movements):
@@ -395,6 +404,13 @@ class MaxPressureConfig:
             raise ValueError(f"hold_s must be >= 0 s, got {self.hold_s}")
         if self.max_green_s is not None and not self.max_green_s > 0:
             raise ValueError(f"max_green_s must be > 0 s, got {self.max_green_s}")
+        if self.queue not in MAX_PRESSURE_QUEUES:
+            raise ValueError(
+                f"queue must be one of {', '.join(MAX_PRESSURE_QUEUES)}, got {self.queue!r}"
+            )
+
+
+MAX_PRESSURE_QUEUES = ("vehicles", "stopped")
 
 
 def stage_pressure(movements: Sequence[tuple[str, str]], queue_veh: Mapping[str, int]) -> float:
@@ -429,6 +445,7 @@ class MaxPressureController:
 
     def __init__(self, config: MaxPressureConfig) -> None:
         self.config = config
+        self._approach = {a for m in config.movements for a, _ in m}
         self.reset()
 
     def reset(self) -> None:
@@ -438,6 +455,19 @@ class MaxPressureController:
         if state.interval is not Interval.GREEN:
             return HOLD
         q = measurements.queue_veh
+        if not self.config.downstream:
+            q = {}  # exit lanes count nothing; the approach lanes below
+            q.update(
+                {lane: n for lane, n in measurements.queue_veh.items() if lane in self._approach}
+            )
+        if self.config.queue == "stopped":
+            q = {
+                **q,
+                **{
+                    lane: a.halted_veh if a.stopped_veh is None else a.stopped_veh
+                    for lane, a in measurements.approach.items()
+                },
+            }
         pressure = [stage_pressure(m, q) for m in self.config.movements]
         others = [k for k in range(len(pressure)) if k != state.stage]
         # ties go to the stage that comes first after the current one in program order

@@ -67,6 +67,10 @@ class LookaheadConfig:
             away: about ``v / 2b + v / 2a``, 4 s at 50 km/h).
         predict_s: beyond the view, arrivals at each lane's counted rate are added up to this
             many seconds ahead (0: only what is in view).
+        decision_s: a green can end only every this many seconds (a rule set's decision step;
+            the decisions fall on the ticks where the controller is asked at multiples of it):
+            the search then ends the current green now or at a later decision, and every green
+            it plans ends on one. ``None``: at any tick.
     """
 
     stage_lanes: tuple[tuple[str, ...], ...]
@@ -82,6 +86,7 @@ class LookaheadConfig:
     view_s: float = 6.0
     predict_s: float = 0.0
     stop_s: float = 0.0
+    decision_s: float | None = None
 
     def __post_init__(self) -> None:
         n = len(self.stage_lanes)
@@ -106,6 +111,8 @@ class LookaheadConfig:
             )
         if not self.predict_s >= 0:
             raise ValueError(f"predict_s must be >= 0 s, got {self.predict_s!r}")
+        if self.decision_s is not None and not self.decision_s > 0:
+            raise ValueError(f"decision_s must be > 0 s, got {self.decision_s!r}")
         if not self.start_lost_s >= 0:
             raise ValueError(f"start_lost_s must be >= 0 s, got {self.start_lost_s!r}")
         if self.order not in ORDERS:
@@ -217,7 +224,12 @@ class LookaheadController:
                 ),
             )
         green = min(max(end - start_s, cfg.min_green_s), cfg.max_green_s)
-        return start_s + green
+        return self._on_decision(start_s + green)
+
+    def _on_decision(self, t_s: float) -> float:
+        """``t_s`` (from now, a decision) moved on to the next decision, where a green can end."""
+        d = self.config.decision_s
+        return t_s if d is None else math.ceil(t_s / d - 1e-9) * d
 
     def schedule_delay(
         self,
@@ -262,8 +274,12 @@ class LookaheadController:
     def _extensions(
         self, current: int, jobs: dict[str, list[float]], remaining_s: float
     ) -> list[float]:
-        """End now, or when each in-view vehicle of the current stage would have crossed."""
+        """End now, or when each in-view vehicle of the current stage would have crossed (with a
+        decision step: at each later decision up to the maximum green)."""
         cfg = self.config
+        if cfg.decision_s is not None:
+            k = int(remaining_s / cfg.decision_s + 1e-9)
+            return [i * cfg.decision_s for i in range(k + 1)]
         ends = {0.0}
         for lane in cfg.stage_lanes[current]:
             free = 0.0

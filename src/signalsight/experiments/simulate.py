@@ -172,6 +172,25 @@ def simulate_one(choice: ScenarioChoice, config: RunConfig) -> tuple[RunResult, 
     return result, _with_tls_check(result, net_row(result))
 
 
+def _metric_key(metric: str | None, ring: bool) -> str:
+    """The row key ``--metric`` names, checked before the run (one line if it is not one)."""
+    from dataclasses import fields
+
+    from signalsight.experiments.compare.tasks import METRIC_ALIASES, metric_key
+    from signalsight.sim.metrics import RunMetrics
+    from signalsight.sim.trips import TripMetrics
+
+    key = metric_key(metric) or ("sumo_time_loss_per_pass_s" if ring else "mean_time_loss_s")
+    known = [f.name for f in fields(RunMetrics if ring else TripMetrics)]
+    if key not in known or key in ("passes_per_lane",):
+        where = "the rings" if ring else "a SUMO junction"
+        raise ValueError(
+            f"--metric {metric!r} is not a measure of {where}: expected "
+            f"{', '.join([*METRIC_ALIASES, *known]) if not ring else ', '.join(known)}"
+        )
+    return key
+
+
 def _with_tls_check(result: RunResult, row: dict[str, Any]) -> dict[str, Any]:
     return row if result.tls_check is None else {**row, "tls_check": result.tls_check}
 
@@ -212,6 +231,8 @@ class SimulateOptions:
     check_tls_states: bool = False
     tls_states: Path | None = None
     hires_log: Path | None = None
+    rules: str = "paper"
+    metric: str | None = None
 
 
 @dataclass(frozen=True)
@@ -278,10 +299,13 @@ def simulate_from_options(
         check_tls=o.check_tls_states or o.tls_states is not None,
         tls_states=None if o.tls_states is None else str(o.tls_states),
         hires_log=None if o.hires_log is None else str(o.hires_log),
+        rule_set=o.rules,
     )
+    metric = _metric_key(o.metric, choice.is_ring)
     if on_start is not None:
         on_start(f"simulating {choice.title}, {o.controller} control, {o.sensor} sensor")
     result, row = simulate_one(choice, config)
+    row = {**row, "rules": o.rules, "metric": metric, "metric_value": row.get(metric)}
     written = []
     if o.video is not None and result.transitions:
         written.append(_timeline(choice, config, result, row, o.video))

@@ -54,6 +54,10 @@ class ControllerContext:
         tick_s: the control tick.
         log: the run's event log.
         options: the controller's own options (``--controller-option KEY=VALUE``).
+        decision_s: a green may end only every this many seconds (a rule set's decision step,
+            RESCO's 10 s); ``None``: at any tick.
+        rule_set: the run's rule set; under ``resco`` a controller's defaults are RESCO's own
+            settings where it has them (max-pressure counts the stopped vehicles).
     """
 
     junction: Junction
@@ -65,6 +69,8 @@ class ControllerContext:
     tick_s: float = 0.2
     log: EventLog = NULL_LOG
     options: Mapping[str, Any] = field(default_factory=dict)
+    decision_s: float | None = None
+    rule_set: str = "paper"
 
 
 @dataclass(frozen=True)
@@ -161,7 +167,20 @@ def stage_movements(junction: Junction) -> tuple[tuple[tuple[str, str], ...], ..
     return tuple(out)
 
 
+def _flag(value: Any) -> bool:
+    """A yes/no option from the command line (``true``/``false``, ``1``/``0``) or Python."""
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ("true", "1", "yes"):
+        return True
+    if text in ("false", "0", "no"):
+        return False
+    raise ValueError(f"expected true or false, got {value!r}")
+
+
 def _max_pressure(ctx: ControllerContext) -> Controller:
+    resco = ctx.rule_set == "resco"  # RESCO's own max-pressure settings are the defaults there
     hold = ctx.options.get("hold_s")
     hold = ctx.rules.min_green_s if hold is None else float(hold)
     top = ctx.options.get("max_green_s")
@@ -170,6 +189,8 @@ def _max_pressure(ctx: ControllerContext) -> Controller:
             stage_movements(ctx.junction),
             hold_s=hold,
             max_green_s=None if top is None else float(top),
+            queue=str(_option(ctx, "queue", "stopped" if resco else "vehicles")),
+            downstream=_flag(_option(ctx, "downstream", not resco)),
         )
     )
 
@@ -211,6 +232,7 @@ def _lookahead(ctx: ControllerContext) -> Controller:
             inputs=str(_option(ctx, "inputs", "cameras")),
             predict_s=float(_option(ctx, "predict_s", 0.0)),
             stop_s=float(_option(ctx, "stop_s", 0.0)),
+            decision_s=ctx.decision_s,
         )
     )
 
@@ -295,7 +317,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             make=_max_pressure,
             needs_queues=True,
             camera_input="vehicles in view",
-            options={"hold_s": None, "max_green_s": None},
+            options={"hold_s": None, "max_green_s": None, "queue": None, "downstream": None},
         ),
         ControllerSpec(
             "lookahead",

@@ -23,6 +23,7 @@ which is exactly a bridge.
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import subprocess
@@ -149,6 +150,26 @@ def sumo_binary(name: str) -> str:
             "(pip install eclipse-sumo) or SUMO_HOME/bin on PATH"
         )
     return found
+
+
+@functools.cache
+def sumo_writes_undeparted() -> bool:
+    """Whether this SUMO takes ``--tripinfo-output.write-undeparted`` beside ``write-unfinished``.
+
+    SUMO 1.9.2, the version RESCO's figures came from, refuses the two together ("a value for
+    the option 'tripinfo-output.write-unfinished' was already set"), so it is asked: the two
+    options on an empty configuration, and its answer read."""
+    with tempfile.TemporaryDirectory(prefix="signalsight-sumo-") as tmp:
+        cfg = Path(tmp) / "probe.sumocfg"
+        cfg.write_text("<configuration/>\n", encoding="utf-8")
+        args = [sumo_binary("sumo"), "-c", str(cfg)]
+        args += ["--tripinfo-output.write-unfinished", "true"]
+        args += ["--tripinfo-output.write-undeparted", "true"]
+        try:
+            done = subprocess.run(args, capture_output=True, text=True, timeout=60)
+        except (OSError, subprocess.SubprocessError):
+            return False
+    return "already set" not in done.stdout + done.stderr
 
 
 def _write_plain_xml(directory: Path, rings: tuple[RingSpec, RingSpec]) -> tuple[Path, Path, Path]:

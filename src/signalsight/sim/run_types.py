@@ -10,6 +10,7 @@ from typing import Any
 from signalsight.control.timing import TimingRules
 from signalsight.sim.controllers import get_controller
 from signalsight.sim.metrics import RunMetrics
+from signalsight.sim.rulesets import get_rule_set
 from signalsight.sim.scenario import DRIVERS, VEHICLE_MIXES
 from signalsight.sim.trips import TripMetrics
 from signalsight.traffic.webster import flow_ratio
@@ -69,6 +70,10 @@ class RunConfig:
         hires_log: write the run's hi-res event log (Indiana enumerations, ``.csv`` or
             ``.parquet``) here, with SUMO's arrival truth in :attr:`RunResult.hires`; ``None``
             for none.
+        rule_set: whose conventions the run follows (:mod:`signalsight.sim.rulesets`):
+            ``paper`` (ours) or ``resco`` (the RESCO benchmark's: 1 s step, decisions every
+            10 s, 3 s yellow, no teleporting; SUMO junctions and the truth sensor only). A rule
+            set that fixes the step replaces ``step_s``.
     """
 
     controller: str = "fixed"
@@ -92,9 +97,18 @@ class RunConfig:
     check_tls: bool = False
     tls_states: str | None = None
     hires_log: str | None = None
+    rule_set: str = "paper"
 
     def __post_init__(self) -> None:
         spec = get_controller(self.controller)
+        rs = get_rule_set(self.rule_set)
+        if rs.step_s is not None:
+            object.__setattr__(self, "step_s", rs.step_s)
+        if rs.name == "resco" and self.sensor == SensorKind.VISION:
+            raise ValueError(
+                "--rules resco steps SUMO at 1 s, as RESCO does, and the cameras need 0.2 s "
+                "(5 frames/s): use --sensor truth with it"
+            )
         if self.sensor not in SENSORS:
             raise ValueError(f"sensor must be one of {SENSORS}, got {self.sensor!r}")
         if self.sensor == SensorKind.VISION and spec.camera_input is None:

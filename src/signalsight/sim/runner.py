@@ -34,7 +34,13 @@ from signalsight.control.eventlog import JsonlEventLog
 from signalsight.control.state import Interval
 from signalsight.sim.metrics import RunMetrics
 from signalsight.sim.netscenario import NetScenario, additional_files_args
-from signalsight.sim.network import TwoRingNetwork, build_two_ring_network, sumo_binary
+from signalsight.sim.network import (
+    TwoRingNetwork,
+    build_two_ring_network,
+    sumo_binary,
+    sumo_writes_undeparted,
+)
+from signalsight.sim.rulesets import get_rule_set
 from signalsight.sim.run_types import SENSORS, RunConfig, RunResult
 from signalsight.sim.scenario import RingScenario
 from signalsight.sim.setup import Prepared, design_greens_s, prepare_net, prepare_ring
@@ -133,15 +139,17 @@ def sumo_args(prepared: Prepared, config: RunConfig, workdir: Path, extra: list[
         "--duration-log.disable",
         "true",
     ]
+    if not get_rule_set(config.rule_set).teleport:
+        args += ["--time-to-teleport", "-1"]
     if prepared.kind == "net":
         args += [
             "--tripinfo-output",
             str(workdir / "tripinfo.xml"),
             "--tripinfo-output.write-unfinished",
             "true",
-            "--tripinfo-output.write-undeparted",
-            "true",
         ]
+        if sumo_writes_undeparted():  # SUMO 1.9.2 refuses it beside write-unfinished
+            args += ["--tripinfo-output.write-undeparted", "true"]
     return args
 
 
@@ -153,7 +161,13 @@ def prepare(
     network: TwoRingNetwork | None = None,
 ) -> Prepared:
     """What a run of ``scenario`` under ``config`` needs (files written into ``workdir``)."""
+    rule_set = get_rule_set(config.rule_set)
     if isinstance(scenario, RingScenario):
+        if rule_set.name != "paper":
+            raise ValueError(
+                f"--rules {rule_set.name} is for SUMO junctions (--sumocfg, --net or a scenario "
+                "file); the rings follow the paper's rules"
+            )
         return prepare_ring(
             scenario,
             network or build_two_ring_network(workdir),
@@ -173,6 +187,8 @@ def prepare(
         min_all_red_s=config.min_all_red_s,
         fixed_greens_s=config.fixed_greens_s,
         base_rules=config.rules,
+        rule_set=rule_set,
+        keep_program=rule_set.fixed_keeps_program and config.controller == "fixed",
     )
 
 

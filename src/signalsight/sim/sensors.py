@@ -169,13 +169,15 @@ class GroundTruthSensor:
         steps = max(self._steps, 1)
         for view in self._approach_views:
             length = self._length(view.lane_id)
-            halted, queue_m, moving = 0, 0.0, []
+            halted, stopped, queue_m, moving = 0, 0, 0.0, []
             for v in self._sumo.lane.getLastStepVehicleIDs(view.lane_id):
                 p = veh.getLanePosition(v)
                 if not view.start_m <= p <= view.end_m:
                     continue
                 d = max(length - p, 0.0)
                 speed = veh.getSpeed(v)
+                if veh.getAccumulatedWaitingTime(v) > 0:  # stopped within SUMO's 100 s memory
+                    stopped += 1
                 if speed < HALT_SPEED_M_S:
                     halted += 1
                     queue_m = max(queue_m, d + veh.getLength(v))
@@ -188,6 +190,7 @@ class GroundTruthSensor:
                 approaching=tuple(sorted(moving, key=lambda a: a.distance_m)),
                 occupancy=min(self._occupied[view.lane_id] / steps, 1.0),
                 since_crossing_s=float("inf") if last is None else max(t_s - last, 0.0),
+                stopped_veh=stopped,
             )
             self._occupied[view.lane_id] = 0
         self._steps = 0

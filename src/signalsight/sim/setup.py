@@ -24,6 +24,7 @@ from signalsight.control.timing import TimingRules
 from signalsight.sim.junction import read_junction, read_net
 from signalsight.sim.netscenario import NetScenario, lane_demand_veh_h
 from signalsight.sim.network import JUNCTION_ID, SPEED_LIMIT_MS, TwoRingNetwork
+from signalsight.sim.rulesets import RuleSet
 from signalsight.sim.scenario import RingScenario, laps_needed, place_vehicles, split_even
 from signalsight.sim.scenario import write_routes as write_ring_routes
 from signalsight.sim.sensors import LaneView
@@ -193,15 +194,15 @@ def prepare_ring(
     )
 
 
-def _views(net_file: Path, junction: Junction) -> tuple[LaneView, ...]:
-    """What the cameras see: each approach lane's last ``VIEW_M``, each exit lane's first."""
+def _views(net_file: Path, junction: Junction, view_m: float = VIEW_M) -> tuple[LaneView, ...]:
+    """What the cameras see: each approach lane's last ``view_m``, each exit lane's first."""
     net = read_net(net_file)
     views = []
     for lane_id in junction.lanes:
         length = net.getLane(lane_id).getLength()
-        views.append(LaneView(lane_id, max(length - VIEW_M, 0.0), length))
+        views.append(LaneView(lane_id, max(length - view_m, 0.0), length))
     for lane_id in junction.out_lanes:
-        views.append(LaneView(lane_id, 0.0, min(VIEW_M, net.getLane(lane_id).getLength())))
+        views.append(LaneView(lane_id, 0.0, min(view_m, net.getLane(lane_id).getLength())))
     return tuple(views)
 
 
@@ -244,20 +245,29 @@ def prepare_net(
     min_all_red_s: float,
     fixed_greens_s: tuple[float, ...] | None,
     base_rules: TimingRules | None = None,
+    rule_set: RuleSet | None = None,
+    keep_program: bool = False,
 ) -> Prepared:
-    """A user's net: the traffic light's own program and the scenario's files."""
+    """A user's net: the traffic light's own program and the scenario's files.
+
+    ``rule_set`` (:mod:`signalsight.sim.rulesets`) sets every stage's clearances exactly, the
+    green bounds and the view; ``keep_program``: the program's own clearances stand (RESCO's
+    fixed-time baseline runs the scenario's program as it is)."""
     scenario.check()
+    rs = rule_set or RuleSet("paper")
     junction = read_junction(
         scenario.net_file, scenario.tls_id, min_amber_s=min_amber_s, min_all_red_s=min_all_red_s
     )
     if not junction.lanes:
         raise ValueError(f"traffic light {junction.name!r} has no approach lanes to measure")
+    if not keep_program and rs.amber_s is not None and rs.all_red_s is not None:
+        junction = junction.with_clearances(rs.amber_s, rs.all_red_s)
     base = base_rules or TimingRules()
     rules = TimingRules(
-        amber_s=min_amber_s,
-        all_red_s=min_all_red_s,
-        min_green_s=base.min_green_s,
-        max_green_s=base.max_green_s,
+        amber_s=min_amber_s if rs.amber_s is None else rs.amber_s,
+        all_red_s=min_all_red_s if rs.all_red_s is None else rs.all_red_s,
+        min_green_s=base.min_green_s if rs.min_green_s is None else rs.min_green_s,
+        max_green_s=base.max_green_s if rs.max_green_s is None else rs.max_green_s,
         max_cycle_s=base.max_cycle_s,
         saturation_y=base.saturation_y,
         n_phases=junction.n_stages,
@@ -285,7 +295,7 @@ def prepare_net(
         begin_s=scenario.begin_s,
         end_s=scenario.end_s,
         measured_from_s=scenario.measured_from_s,
-        views=_views(scenario.net_file, junction),
+        views=_views(scenario.net_file, junction, VIEW_M if rs.view_m is None else rs.view_m),
         exit_shapes=_exit_shapes(scenario.net_file, junction),
         additional=scenario.additional_files,
     )

@@ -36,6 +36,10 @@ class TripMetrics:
         throughput_veh_h: vehicles that crossed a stop line of the junction per hour of the
             measured period.
         measured_s: length of the measured period.
+        resco_delay_s: the RESCO benchmark's average trip delay (its ``utils/readXML.py``): over
+            every vehicle of the run, warm-up included, ``timeLoss + departDelay``, a vehicle
+            that never entered counting the time from its scheduled departure to the end.
+        vehicles: the vehicles it averages over.
     """
 
     vehicles_departed: int
@@ -48,6 +52,8 @@ class TripMetrics:
     mean_speed_kmh: float
     throughput_veh_h: float
     measured_s: float
+    resco_delay_s: float = 0.0
+    vehicles: int = 0
 
     def to_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -66,6 +72,7 @@ def trip_metrics(
     """Read SUMO's tripinfo file and summarise the vehicles due after ``measured_from_s``."""
     losses, waits, stops, speeds = [], [], [], []
     departed = arrived = waiting = 0
+    resco_total, resco_n = 0.0, 0
     for _, el in ET.iterparse(tripinfo, events=("end",)):
         if el.tag != "tripinfo":
             continue
@@ -76,10 +83,12 @@ def trip_metrics(
         delay = 0.0 if not math.isfinite(delay) else max(delay, 0.0)
         entered = depart >= 0
         due = depart - delay if entered else end_s - delay
+        loss = _f(a, "timeLoss") if entered else 0.0
+        loss = (loss if math.isfinite(loss) else 0.0) + delay
+        resco_total, resco_n = resco_total + loss, resco_n + 1  # RESCO: every vehicle
         if due < measured_from_s - 1e-9:
             continue
-        loss = _f(a, "timeLoss") if entered else 0.0
-        losses.append((loss if math.isfinite(loss) else 0.0) + delay)
+        losses.append(loss)
         if not entered:
             waiting += 1
             continue
@@ -107,4 +116,6 @@ def trip_metrics(
         mean_speed_kmh=mean(speeds),
         throughput_veh_h=stop_line_passes / measured * 3600.0,
         measured_s=measured,
+        resco_delay_s=resco_total / resco_n if resco_n else 0.0,
+        vehicles=resco_n,
     )

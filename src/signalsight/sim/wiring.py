@@ -22,6 +22,7 @@ from signalsight.control.guard import GuardConfig
 from signalsight.control.health import CheckedMeasurements, HealthConfig, HealthMonitor
 from signalsight.control.hires import Termination, green_termination
 from signalsight.control.signal import Interval, SignalSequencer, SignalState
+from signalsight.control.state import Decision
 from signalsight.control.watchdog import WatchedController
 from signalsight.sim.approach_eval import ApproachErrors
 from signalsight.sim.controllers import ControllerContext, get_controller
@@ -29,6 +30,7 @@ from signalsight.sim.hires import HiResFeed
 from signalsight.sim.junction import SumoSignalHead
 from signalsight.sim.metrics import MetricsCollector
 from signalsight.sim.programs import PROGRAM_ID, write_program
+from signalsight.sim.rulesets import get_rule_set
 from signalsight.sim.run_types import RunConfig, SensorKind
 from signalsight.sim.sensors import GroundTruthSensor
 from signalsight.sim.setup import Prepared
@@ -82,6 +84,8 @@ def make_controller(
         tick_s=config.step_s,
         log=events,
         options=options,
+        decision_s=get_rule_set(config.rule_set).decision_s,
+        rule_set=config.rule_set,
     )
     controller = spec.make(ctx)  # type: ignore[misc]
     return controller, _params_of(controller), []
@@ -174,6 +178,13 @@ class Wiring:
         # evaluation only: what the cameras saw of each approach against SUMO, once a second
         self.approach_errors = ApproachErrors() if vision is not None and queues else None
         self._eval_every = max(round(1.0 / config.step_s), 1)
+        rs = get_rule_set(config.rule_set)
+        # a rule set's decision step: a green may end only every this many ticks (not for the
+        # fixed-time baseline that runs the scenario's own program)
+        step_s = rs.decision_s
+        if rs.fixed_keeps_program and config.controller == "fixed":
+            step_s = None
+        self._decide_every = 1 if step_s is None else max(round(step_s / config.step_s), 1)
         self.loops: dict[str, str] = {}
         self.shown: list[tuple[float, str]] = []
         self.watched: WatchedController | None = None
@@ -213,6 +224,8 @@ class Wiring:
                 seq = self.sequencer
                 before = seq.state
                 decision = self.watched.decide(t, measured, seq.state)
+                if k % self._decide_every and isinstance(decision, Decision):
+                    decision = Decision(False, decision.next_stage)  # between decision steps
                 seq.step(t, decision, self._calls(measured))
                 if self.hires is not None and seq.state != before:
                     self._hires_signal(self.hires, t, before)
@@ -282,7 +295,14 @@ class Wiring:
         phases = self._program_phases()
         phase = self.sumo.trafficlight.getPhase(tls)
         _, min_dur, nexts = phases[phase]
-        spent = self.sumo.trafficlight.getSpentDuration(tls)
+        try:
+            spent = self.sumo.trafficlight.getSpentDuration(tls)
+        except AttributeError:  # an old SUMO through TraCI (1.9.2): the guard cannot watch
+            raise RuntimeError(
+                f"the guard watches SUMO's own logic ({self.config.controller}) through "
+                "trafficlight.getSpentDuration, which this SUMO's TraCI lacks: expected SUMO "
+                ">= 1.10 (pip install eclipse-sumo libsumo)"
+            ) from None
         if spent < min_dur - 1e-6:
             return  # it cannot leave this phase in the coming step (SUMO switches at its start)
         guard = self.sequencer.guard

@@ -61,6 +61,9 @@ class LaneApproach:
         occupancy: fraction of the interval since the previous read during which a vehicle was
             within ``STOP_ZONE_M`` of the stop line (0..1).
         since_crossing_s: seconds since a vehicle last crossed the stop line (``inf``: none yet).
+        stopped_veh: vehicles in view that have stopped on their way (queued, or pulling away
+            from the queue), as RESCO's max-pressure counts a lane's queue; ``None``: the sensor
+            cannot tell (the truth sensor can; the cameras give ``halted_veh`` instead).
     """
 
     halted_veh: int = 0
@@ -68,6 +71,7 @@ class LaneApproach:
     approaching: tuple[Approaching, ...] = ()
     occupancy: float = 0.0
     since_crossing_s: float = math.inf
+    stopped_veh: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.halted_veh, bool) or not isinstance(self.halted_veh, int):

@@ -225,3 +225,49 @@ def test_a_code_change_changes_the_stores_key(monkeypatch):
     monkeypatch.setattr(prov, "model_hash", lambda path=None: "another-model")
     assert Task(spec, "fixed", 0).key() == before  # the model does not make a truth run
     assert Task(spec, "lookahead", 0, "vision").key() != vision_before
+
+
+def test_resco_rules_and_metric_through_compare_and_simulate(tmp_path, capsys):
+    """--rules resco --metric resco-delay --tune-seeds 0: every controller with its defaults,
+    the rows keyed by the rule set, RESCO's delay as the compared value; simulate takes both."""
+    from signalsight.sim.fourarm import build_four_arm
+
+    built = build_four_arm(tmp_path / "net")
+    toml = tmp_path / "s.toml"
+    toml.write_text(f'[[scenario]]\nname = "x"\nsumocfg = "{built.sumocfg}"\nend = 600\n')
+    out = tmp_path / "cmp"
+    argv = ["compare", "--scenarios", str(toml), "--controllers", "fixed,max-pressure"]
+    argv += ["--seeds", "1", "--tune-seeds", "0", "--rules", "resco", "--metric", "resco-delay"]
+    assert main([*argv, "--out", str(out), "--no-atspm", "--workers", "1", "--json", "-q"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["rules"] == "resco" and data["metric"] == "resco-delay"
+    rows = {r["controller"]: r for r in data["rows"]}
+    stored = [json.loads(p.read_text()) for p in (out / "runs").glob("*.json")]
+    by = {s["task"]["controller"]: s for s in stored}
+    assert {s["task"]["rules"] for s in stored} == {"resco"}
+    for name in ("fixed", "max-pressure"):
+        assert rows[name]["mean"] == pytest.approx(by[name]["row"]["resco_delay_s"])
+    sim = ["simulate", "--sumocfg", str(built.sumocfg), "--end", "600", "--sensor", "truth"]
+    sim += ["--controller", "max-pressure", "--rules", "resco", "--metric", "resco-delay"]
+    assert main([*sim, "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)
+    assert row["rules"] == "resco" and row["metric"] == "resco_delay_s"
+    assert row["metric_value"] == pytest.approx(by["max-pressure"]["row"]["resco_delay_s"])
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        pytest.param(["--rules", "rsco"], "--rules must be one of paper, resco", id="rules"),
+        pytest.param(["--metric", "delay"], "--metric 'delay' is not a measure", id="metric"),
+        pytest.param(["--rules", "resco", "--sensor", "vision"], "--sensor truth", id="vision"),
+    ],
+)
+def test_bad_rules_or_metric_are_one_line_before_the_run(tmp_path, capsys, argv, match):
+    from signalsight.sim.fourarm import build_four_arm
+
+    built = build_four_arm(tmp_path / "net")
+    base = ["simulate", "--sumocfg", str(built.sumocfg), "--end", "60", "--controller", "fixed"]
+    assert main([*base, *argv]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert err[-1].startswith("signalsight: error:") and match in err[-1], err

@@ -48,11 +48,13 @@ class Comparison:
     tuning: dict[str, dict[str, Any]] = field(default_factory=dict)
     failures: list[Failure] = field(default_factory=list)
     wall_s: float = 0.0
+    rules: str = "paper"
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "reference": self.reference,
             "metric": self.metric or "sumo_time_loss_per_pass_s (rings) / mean_time_loss_s",
+            "rules": self.rules,
             "seeds": self.seeds,
             "tune_seeds": self.tune_seeds,
             "sensor": self.sensor,
@@ -71,9 +73,26 @@ def check_request(
     tune_seeds: int = 0,
     sensor: str = "truth",
     workers: int = 0,
+    rules: str = "paper",
+    specs: Sequence[ScenarioSpec] = (),
 ) -> None:
-    """Raise a one-line ``ValueError`` for an unknown controller or reference, or a bad count."""
+    """Raise a one-line ``ValueError`` for an unknown controller or reference, a bad count, or a
+    request that cannot work (seeds that overlap, a sensor or rule set a run cannot take)."""
     from signalsight.sim.controllers import CONTROLLERS
+    from signalsight.sim.rulesets import get_rule_set
+
+    get_rule_set(rules)
+    if rules == "resco" and sensor == SensorKind.VISION:
+        raise ValueError(
+            "--rules resco steps SUMO at 1 s, as RESCO does, and the cameras need 0.2 s: "
+            "use --sensor truth with it"
+        )
+    rings = [s.name for s in specs if s.is_ring]
+    if rules != "paper" and rings:
+        raise ValueError(
+            f"--rules {rules} is for SUMO junctions, not the rings ({', '.join(rings)}): "
+            "give a junction (four-arm, FILE.toml) or leave --rules out"
+        )
 
     known = [*CONTROLLERS, BEST_FIXED]
     for name in names:
@@ -121,6 +140,7 @@ def _tune(
     duration_s: float,
     metric: str | None,
     run: Callable[[list[Task], str], tuple[dict[str, dict[str, Any]], list[Failure]]],
+    rules: str = "paper",
 ) -> dict[tuple[str, str], tuple[Candidate, dict[str, Any]]]:
     tuned = [c for c in controllers if c in TUNED]
     if not tuned or not tune_seeds:
@@ -144,6 +164,7 @@ def _tune(
                                 cand.greens_s,
                                 duration_s,
                                 "tune",
+                                rules=rules,
                             )
                             for seed in tune_seeds
                         ],
@@ -189,16 +210,25 @@ def compare(
     fixed_options: dict[str, tuple[tuple[str, Any], ...]] | None = None,
     atspm: bool = False,
     hires_dir: str | None = None,
+    rules: str = "paper",
 ) -> Comparison:
     """Tune, evaluate and summarise (see the package docstring). Controllers that read no
     camera (fixed plans) are evaluated with the truth sensor under ``sensor="vision"`` too:
     their runs are the same, without the rendering. ``fixed_options`` (controller name → option
     pairs) are set on top of the tuned setting in the evaluation runs only (ablations: the same
-    tuned controller, one input changed)."""
+    tuned controller, one input changed). ``rules``: the runs' rule set (``resco``: RESCO's
+    step, yellow and decision step; :mod:`signalsight.sim.rulesets`)."""
     from signalsight.sim.controllers import get_controller
 
     check_request(
-        controllers, reference, seeds=seeds, tune_seeds=tune_seeds, sensor=sensor, workers=workers
+        controllers,
+        reference,
+        seeds=seeds,
+        tune_seeds=tune_seeds,
+        sensor=sensor,
+        workers=workers,
+        rules=rules,
+        specs=specs,
     )
     started = time.perf_counter()
     failures: list[Failure] = []
@@ -211,7 +241,7 @@ def compare(
 
     eval_seeds = list(range(seeds))
     tune_list = [TUNE_SEED_BASE + k for k in range(tune_seeds)]
-    best = _tune(specs, controllers, tune_list, duration_s, metric, run)
+    best = _tune(specs, controllers, tune_list, duration_s, metric, run, rules)
     tasks: dict[tuple[str, str], list[Task]] = {}
     for spec in specs:
         for name in controllers:
@@ -237,6 +267,7 @@ def compare(
                     vision if run_sensor == SensorKind.VISION else (),
                     atspm,
                     hires_dir,
+                    rules,
                 )
                 for s in eval_seeds
             ]
@@ -252,6 +283,7 @@ def compare(
         tuning={f"{s} / {c}": info for (s, c), (_, info) in best.items()},
         failures=failures,
         wall_s=time.perf_counter() - started,
+        rules=rules,
     )
 
 

@@ -32,6 +32,7 @@ class CompareOptions:
     controller_option: list[str] | None = None
     hires_log: Path | None = None
     atspm: bool | None = None  # None: when the atspm package is installed
+    rules: str = "paper"
 
 
 def compare_from_options(
@@ -78,11 +79,11 @@ def compare_from_options(
         ((key, value),) = parse_pairs([pair], "--controller-option")
         get_controller(name).check_options({key: value})
         fixed_options[name] = (*fixed_options.get(name, ()), (key, value))
+    specs = parse_scenarios(o.scenarios)
     check_request(  # before anything is written to --out
         names, o.reference, seeds=o.seeds, tune_seeds=o.tune_seeds, sensor=o.sensor,
-        workers=o.workers,
+        workers=o.workers, rules=o.rules, specs=specs,
     )  # fmt: skip
-    specs = parse_scenarios(o.scenarios)
     atspm = _atspm_wanted(o.atspm)
     if o.hires_log is not None:
         if o.hires_log.exists() and not o.hires_log.is_dir():
@@ -107,6 +108,7 @@ def compare_from_options(
         fixed_options=fixed_options,
         atspm=atspm,
         hires_dir=None if o.hires_log is None else str(o.hires_log.resolve()),
+        rules=o.rules,
     )
     return result, [] if o.out is None else write_outputs(result, o.out)
 

@@ -23,7 +23,7 @@ from signalsight import __version__
 from signalsight.experiments.compare.scenarios import ScenarioSpec
 from signalsight.sim.run_types import SensorKind
 
-__all__ = ["BEST_FIXED", "Store", "Task", "metric_of", "run_task"]
+__all__ = ["BEST_FIXED", "METRIC_ALIASES", "Store", "Task", "metric_key", "metric_of", "run_task"]
 
 BEST_FIXED = "best-fixed"  # the fixed controller with the greens tuning found
 
@@ -48,6 +48,7 @@ class Task:
         hires_dir: keep that log here (``<scenario>_<controller>_seed<k>.csv``, with its map);
             ``None``: in a temporary folder. Not part of the key: where a log goes does not
             change the run.
+        rules: the run's rule set (:mod:`signalsight.sim.rulesets`): ``paper`` or ``resco``.
     """
 
     spec: ScenarioSpec
@@ -61,6 +62,7 @@ class Task:
     vision: tuple[tuple[str, Any], ...] = ()
     atspm: bool = False
     hires_dir: str | None = None
+    rules: str = "paper"
 
     def key(self) -> str:
         from signalsight.provenance import build_identity
@@ -81,6 +83,8 @@ class Task:
             body["vision"] = [list(p) for p in self.vision]
         if self.atspm:
             body["atspm"] = True
+        if self.rules != "paper":
+            body["rules"] = self.rules
         text = json.dumps(body, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
@@ -88,17 +92,31 @@ class Task:
         return f"{self.spec.name} / {self.controller} / seed {self.seed}"
 
 
+#: ``--metric`` names that stand for a row key
+METRIC_ALIASES = {"resco-delay": "resco_delay_s"}
+
+
+def metric_key(metric: str | None) -> str | None:
+    """The row key ``--metric`` names (an alias such as ``resco-delay``, or the key itself).
+
+    >>> metric_key("resco-delay"), metric_key("mean_stops"), metric_key(None)
+    ('resco_delay_s', 'mean_stops', None)
+    """
+    return None if metric is None else METRIC_ALIASES.get(metric, metric)
+
+
 def metric_of(row: dict[str, Any], metric: str | None) -> float:
     """The headline metric of a row: on the rings SUMO's time loss per junction pass, elsewhere
-    the mean time loss per vehicle (``metric`` picks another key)."""
-    key = metric or (
+    the mean time loss per vehicle (``metric`` picks another key, or an alias of
+    :data:`METRIC_ALIASES`: ``resco-delay`` is RESCO's average trip delay)."""
+    key = metric_key(metric) or (
         "sumo_time_loss_per_pass_s" if row.get("kind") == "ring" else "mean_time_loss_s"
     )
     value = row.get(key)
     if not isinstance(value, (int, float)):
         raise ValueError(
             f"run rows have no numeric {key!r}: expected a metric such as "
-            "mean_time_loss_s, sumo_time_loss_per_pass_s, mean_stops"
+            "mean_time_loss_s, sumo_time_loss_per_pass_s, mean_stops, resco-delay (nets)"
         )
     return float(value)
 
@@ -161,6 +179,7 @@ def _run(task: Task) -> dict[str, Any]:
             drivers=task.spec.drivers,
             controller_options=task.options,
             hires_log=_hires_path(task, Path(tmp)) if task.atspm or task.hires_dir else None,
+            rule_set=task.rules,
         )
         network = _ring_network() if task.spec.is_ring else None
         result = run(scenario, config, network=network, workdir=Path(tmp) / "run")
