@@ -21,6 +21,7 @@ and against the guard's log, and :attr:`RunResult.tls_check` holds the outcome.
 
 from __future__ import annotations
 
+import itertools
 import os
 import tempfile
 import time
@@ -234,9 +235,16 @@ def tls_record_path(config: RunConfig, workdir: Path) -> Path | None:
     return None
 
 
+_TRACI_RUNS = itertools.count(1)
+
+
 def _start(sumo: ModuleType, args: list[str]) -> None:
     try:
-        sumo.start(args)
+        if sumo.__name__ == "traci":  # a connection of its own: one a failed run left open
+            label = f"signalsight-{os.getpid()}-{next(_TRACI_RUNS)}"  # cannot block the next
+            sumo.start(args, label=label)
+        else:
+            sumo.start(args)
     except Exception as exc:  # libsumo's TraCIException; SUMO printed its reason above
         if isinstance(exc, (ValueError, RuntimeError, OSError)):
             raise
