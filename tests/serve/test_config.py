@@ -108,18 +108,39 @@ def test_load_config_refuses_missing_and_broken_files(tmp_path):
         load_config(bad)
 
 
-@pytest.mark.parametrize("token", ["", "changeme", "short"])
-def test_writes_never_start_with_an_empty_or_default_token(token):
-    with pytest.raises(ValueError, match="refusing to start with writes enabled"):
+STRONG_W = "Zq8vR2mXc4TnW7pLd9Hs3KfY6bJa1Ue5"  # 32 letters and digits: 191 bits
+STRONG_R = "k3J9wQ2xN7vB5mT8pR4sL6dF1gH0cZyA"
+STRONG_E = "5f0c3e9a1b7d2c8e4a6f0b3d9c1e7a2b"  # 32 hex digits: 128 bits
+
+
+@pytest.mark.parametrize(
+    "token",
+    [
+        "",
+        "changeme",
+        "short",
+        "a" * 16,  # the review's: 16 characters, no entropy
+        "a" * 64,
+        "abcd1234" * 5,  # a pattern repeated
+        "0123456789abcdef",  # 64 bits of hex
+        "Zq8vR2mXc4TnW7pLd9H\u00e9",  # not ASCII
+    ],
+)
+def test_writes_never_start_with_a_weak_or_default_token(token):
+    with pytest.raises(ValueError, match="refusing to start with it") as err:
         load_tokens(None, {"SIGNALSIGHT_TOKEN": token})
+    assert "\n" not in str(err.value) and "secrets.token_urlsafe" in str(err.value)
 
 
-def test_tokens_from_the_environment_and_a_file(tmp_path):
+def test_tokens_from_the_environment_and_a_file_with_their_names(tmp_path):
     f = tmp_path / "tokens"
-    f.write_text("# operators\nwrite " + "w" * 20 + "\nread " + "r" * 20 + "\n", encoding="utf-8")
-    t = load_tokens(f, {"SIGNALSIGHT_TOKEN": "e" * 16})
-    assert t.role("w" * 20) == "write" and t.role("e" * 16) == "write"
-    assert t.role("r" * 20) == "read" and t.role("x" * 20) is None
+    f.write_text(f"# operators\nwrite {STRONG_W} alice\nread {STRONG_R}\n", encoding="utf-8")
+    t = load_tokens(f, {"SIGNALSIGHT_TOKEN": STRONG_E})
+    assert t.role(STRONG_W) == "write" and t.role(STRONG_E) == "write"
+    assert t.role(STRONG_R) == "read" and t.role("x" * 20) is None
+    assert t.role("Bearer-\u00b2-\u00e9") is None  # any characters: unknown, never an error
+    assert t.name(STRONG_W) == "alice" and t.name(STRONG_E) == "SIGNALSIGHT_TOKEN"
+    assert t.name(STRONG_R) == "token-file line 3"
     assert not load_tokens(None, {}).writes_enabled
 
 

@@ -26,7 +26,29 @@ Demo = Annotated[
         "sensor and the smart controller.",
     ),
 ]
-Host = Annotated[str, typer.Option(help="Address to bind (loopback by default).")]
+Host = Annotated[
+    str,
+    typer.Option(
+        help="Address to bind (loopback by default). Beyond loopback every read needs a read "
+        "or write token too (it shows the junction and its camera pictures), unless "
+        "--public-read."
+    ),
+]
+PublicRead = Annotated[
+    bool,
+    typer.Option(
+        "--public-read",
+        help="Bound beyond loopback, let anyone who reaches the port read without a token "
+        "(state, events, plans, camera pictures). Writes still need a write token.",
+    ),
+]
+CertFile = Annotated[
+    Path | None,
+    typer.Option("--certfile", help="TLS: the server's certificate (PEM); with --keyfile."),
+]
+KeyFile = Annotated[
+    Path | None, typer.Option("--keyfile", help="TLS: the certificate's private key (PEM).")
+]
 Port = Annotated[int, typer.Option(min=0, max=65535, help="Port (0: any free one).")]
 Speed = Annotated[
     float,
@@ -40,8 +62,10 @@ TokenFile = Annotated[
     Path | None,
     typer.Option(
         "--token-file",
-        help="Tokens: lines 'write TOKEN' / 'read TOKEN'. Or set SIGNALSIGHT_TOKEN (write) / "
-        "SIGNALSIGHT_READ_TOKEN. Without one, the API is read-only.",
+        help="Tokens: lines 'write TOKEN [NAME]' / 'read TOKEN [NAME]' (NAME is what the "
+        "events record for its operator). Or set SIGNALSIGHT_TOKEN (write) / "
+        'SIGNALSIGHT_READ_TOKEN. A token needs >= 128 bits: python -c "import secrets; '
+        'print(secrets.token_urlsafe(32))". Without one, the API is read-only.',
     ),
 ]
 Interval = Annotated[
@@ -97,6 +121,9 @@ def serve(
     head: Head = None,
     target: Target = None,
     community_file: CommunityFile = None,
+    public_read: PublicRead = False,
+    certfile: CertFile = None,
+    keyfile: KeyFile = None,
 ) -> None:
     """Run a junction live: cameras in, timing plans out, an API and a dashboard.
 
@@ -106,6 +133,9 @@ def serve(
 
     Example: signalsight serve --config cameras.toml --head ntcip --target 10.0.0.5:161
     --community-file community.txt  (docs/ntcip.md)
+
+    Example: signalsight serve --config site.toml --host 0.0.0.0 --token-file tokens
+    --certfile cert.pem --keyfile key.pem  (reads need a token beyond loopback; HTTPS)
     """
     from signalsight.serve.launch import serve_junction
 
@@ -123,5 +153,8 @@ def serve(
         head=head,
         target=target,
         community_file=community_file,
+        public_read=public_read,
+        certfile=certfile,
+        keyfile=keyfile,
         on_start=lambda line: print(line, file=sys.stderr, flush=True),
     )

@@ -1,5 +1,5 @@
-"""The service's HTTP API and dashboard (FastAPI): reads for everyone on the bound address,
-writes with a bearer token, each write checked, rate-limited and logged.
+"""The service's HTTP API and dashboard (FastAPI): reads for anyone on loopback (and with a token
+beyond it), writes with a bearer token, each write checked, rate-limited and logged.
 
 Under ``/api/v1/``: ``state``, ``counts``, ``events``, ``plans``, ``runs``, ``timeline``,
 ``spat`` (SAE J2735 states and change windows per signal group), ``nema`` (the NEMA phase map),
@@ -11,7 +11,10 @@ pages at ``/docs``, the dashboard at ``/``.
 Auth: a write needs ``Authorization: Bearer <write token>``: no or an unknown token is 401, a
 read-only token is 403. Writes are enabled only when a write token was given (environment or
 token file, never the command line). A burst of writes past the bucket is 429 with
-``Retry-After``. A request body over :data:`MAX_BODY` bytes is 413.
+``Retry-After``. Where the service listens beyond loopback, reads need a read or write token too
+(the header, or the dashboard's cookie), unless ``serve --public-read``. An address whose tokens
+failed :data:`FAILED_AUTH_BURST` times is answered 429 before its next token is looked at. A
+request body over :data:`MAX_BODY` bytes is 413.
 """
 
 import asyncio
@@ -19,11 +22,14 @@ import datetime as dt
 import hmac
 import json
 import math
+import re
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
+from urllib.parse import unquote
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Query, Request
 from fastapi import Path as PathParam
@@ -38,27 +44,49 @@ from signalsight.serve.store import HIRES_MAX
 __all__ = ["MAX_BODY", "RateLimit", "Tokens", "create_app"]
 
 MAX_BODY = 16 * 1024
+FAILED_AUTH_BURST = 5  # failed tokens an address may try at once
+FAILED_AUTH_PER_S = 0.1  # then one each 10 s
+TOKEN_COOKIE = "signalsight_token"  # the dashboard's token (EventSource sends no headers)
 STATIC = Path(__file__).parent / "static"
 _BEARER = "Bearer "
+_EVENT_ID = re.compile(r"[0-9]{1,18}")
 HIRES_FORMATS = ("indiana",)  # the Indiana hi-res enumerations' columns, as atspm reads them
 
 
 @dataclass(frozen=True)
 class Tokens:
-    """Who may write: write tokens; read-only tokens (a write with one is 403)."""
+    """Who may write: write tokens; read-only tokens (a write with one is 403).
+
+    Attributes:
+        names: token -> the name events and plans record for it (never the token).
+        reads_need_token: every read needs a read or write token too (``serve`` bound to an
+            address other than loopback, without ``--public-read``).
+    """
 
     write: frozenset[str] = frozenset()
     read: frozenset[str] = frozenset()
+    names: Mapping[str, str] = field(default_factory=dict)
+    reads_need_token: bool = False
 
     @property
     def writes_enabled(self) -> bool:
         return bool(self.write)
 
     def role(self, token: str) -> str | None:
+        """``write``, ``read`` or ``None``; compared as bytes in constant time, so a token of
+        any characters is an unknown token, never an error."""
+        given = token.encode("utf-8", "surrogateescape")
         for role, tokens in (("write", self.write), ("read", self.read)):
-            if any(hmac.compare_digest(token, t) for t in tokens):
+            if any(hmac.compare_digest(given, t.encode("utf-8")) for t in tokens):
                 return role
         return None
+
+    def name(self, token: str) -> str:
+        """The operator a known token names (its role when the token file gave no name)."""
+        for t, name in self.names.items():
+            if hmac.compare_digest(token.encode("utf-8", "surrogateescape"), t.encode("utf-8")):
+                return name
+        return f"{self.role(token) or 'unknown'} token"
 
 
 @dataclass
@@ -87,6 +115,19 @@ class RateLimit:
                 return 0.0
             self._buckets[who] = (level, now)
             return (1.0 - level) / self.per_s
+
+    def wait(self, who: str) -> float:
+        """The seconds until ``who`` has a token again (0: now), taking none.
+
+        >>> r = RateLimit(burst=1, per_s=0.5, clock=lambda: 0.0)
+        >>> r.wait("a"), r.take("a"), r.wait("a")
+        (0.0, 0.0, 2.0)
+        """
+        with self._lock:
+            now = self.clock()
+            level, last = self._buckets.get(who, (float(self.burst), now))
+            level = min(float(self.burst), level + (now - last) * self.per_s)
+            return 0.0 if level >= 1.0 else (1.0 - level) / self.per_s
 
 
 class PlanBody(BaseModel):
@@ -187,10 +228,13 @@ def create_app(
     *,
     tokens: Tokens | None = None,
     rate: RateLimit | None = None,
+    fail_limit: RateLimit | None = None,
 ) -> FastAPI:
-    """The API and dashboard of ``engine``."""
+    """The API and dashboard of ``engine``. ``rate``: writes per token; ``fail_limit``: failed
+    authentications per client address (default: 5 at once, then one each 10 s)."""
     tokens = tokens or Tokens()
     rate = rate or RateLimit()
+    fails = fail_limit or RateLimit(burst=FAILED_AUTH_BURST, per_s=FAILED_AUTH_PER_S)
     app = FastAPI(
         title="signalsight live",
         version=__version__,
@@ -199,25 +243,56 @@ def create_app(
     )
     jpeg_cache: dict[str, tuple[int, bytes]] = {}
 
+    def identify(
+        request: Request, authorization: str | None, *, cookie: bool = True
+    ) -> tuple[str, str]:
+        """The role and token of the caller; 401 without a known token, 429 for an address that
+        failed too often (checked first: guessing costs time). ``cookie``: the dashboard's
+        cookie counts too (reads only: a write needs the header, so no other site's page can
+        make a browser write)."""
+        where = request.client.host if request.client else "unknown"
+        wait = fails.wait(where)
+        if wait > 0:
+            raise HTTPException(
+                429,
+                f"too many failed tokens from this address: retry in {wait:.0f} s",
+                headers={"Retry-After": str(max(1, math.ceil(wait)))},
+            )
+        token = None
+        if authorization and authorization.startswith(_BEARER):
+            token = authorization[len(_BEARER) :].strip()
+        elif cookie and request.cookies.get(TOKEN_COOKIE):  # the dashboard's token prompt
+            token = unquote(request.cookies[TOKEN_COOKIE])
+        role = None if not token else tokens.role(token)
+        if token is None or role is None:
+            fails.take(where)
+            raise HTTPException(
+                401,
+                "expected 'Authorization: Bearer <token>'" if token is None else "unknown token",
+                headers={"WWW-Authenticate": "Bearer"},
+            )
+        return role, token
+
+    def reader(request: Request, authorization: Annotated[str | None, Header()] = None) -> None:
+        """Reads need a read or write token where the service is not on loopback only."""
+        if tokens.reads_need_token:
+            identify(request, authorization)
+
+    def read_get(path: str, **kw: Any) -> Any:
+        kw["dependencies"] = [*kw.get("dependencies", ()), Depends(reader)]
+        if tokens.reads_need_token:
+            kw["responses"] = {401: {}, 429: {}, **kw.get("responses", {})}
+        return app.get(path, **kw)
+
     def writer(request: Request, authorization: Annotated[str | None, Header()] = None) -> str:
-        """The caller of a write: its token's role must be ``write``."""
+        """The caller of a write (the name of its token): its token's role must be ``write``."""
         if not tokens.writes_enabled:
             raise HTTPException(
                 403, "writes are disabled: start serve with SIGNALSIGHT_TOKEN or --token-file"
             )
-        if not authorization or not authorization.startswith(_BEARER):
-            raise HTTPException(
-                401,
-                "expected 'Authorization: Bearer <token>'",
-                headers={"WWW-Authenticate": "Bearer"},
-            )
-        token = authorization[len(_BEARER) :].strip()
-        role = tokens.role(token)
-        if role is None:
-            raise HTTPException(401, "unknown token", headers={"WWW-Authenticate": "Bearer"})
+        role, token = identify(request, authorization, cookie=False)
         if role != "write":
             raise HTTPException(403, "this token may only read")
-        who = f"token:{token[:4]}…"
         wait = rate.take(token)
         if wait > 0:
             raise HTTPException(
@@ -225,7 +300,7 @@ def create_app(
                 f"too many writes: retry in {wait:.1f} s",
                 headers={"Retry-After": str(max(1, math.ceil(wait)))},
             )
-        return who
+        return tokens.name(token)
 
     Writer = Annotated[str, Depends(writer)]
 
@@ -234,14 +309,14 @@ def create_app(
         return JSONResponse({"detail": str(exc)}, status_code=422)
 
     # -- reads ---------------------------------------------------------------------------------
-    @app.get("/api/v1/state", summary="The junction now: signal, plan, controller, health")
+    @read_get("/api/v1/state", summary="The junction now: signal, plan, controller, health")
     def state() -> dict[str, Any]:
         snap = engine.snapshot
         if not snap:
             raise HTTPException(503, "starting: no state yet")
         return {**snap, "writes_enabled": tokens.writes_enabled}
 
-    @app.get("/api/v1/counts", summary="Stored counts and flows per lane per interval")
+    @read_get("/api/v1/counts", summary="Stored counts and flows per lane per interval")
     def counts(
         limit: Annotated[int, Query(ge=1, le=1000)] = 100,
         before: Annotated[int | None, Query(ge=1, le=2**62)] = None,
@@ -254,7 +329,7 @@ def create_app(
             "next_before": rows[0]["seq"] if rows else None,
         }
 
-    @app.get("/api/v1/events", summary="The event log, newest last, paged")
+    @read_get("/api/v1/events", summary="The event log, newest last, paged")
     def events(
         limit: Annotated[int, Query(ge=1, le=1000)] = 100,
         after: Annotated[int | None, Query(ge=0, le=2**62)] = None,
@@ -267,7 +342,7 @@ def create_app(
             "next_before": rows[0]["seq"] if rows else before,
         }
 
-    @app.get("/api/v1/plans", summary="Plans of the controllers and the operators, paged")
+    @read_get("/api/v1/plans", summary="Plans of the controllers and the operators, paged")
     def plans(
         limit: Annotated[int, Query(ge=1, le=1000)] = 100,
         before: Annotated[int | None, Query(ge=1, le=2**62)] = None,
@@ -275,15 +350,15 @@ def create_app(
         rows = engine.store.plans(before=before, limit=limit)
         return {"plans": rows, "next_before": rows[0]["seq"] if rows else None}
 
-    @app.get("/api/v1/runs", summary="Each start of the service on this database")
+    @read_get("/api/v1/runs", summary="Each start of the service on this database")
     def runs() -> dict[str, Any]:
         return {"runs": engine.store.runs(), "current": engine.run_id}
 
-    @app.get("/api/v1/timeline", summary="The signal's states over the last cycles")
+    @read_get("/api/v1/timeline", summary="The signal's states over the last cycles")
     def timeline(cycles: Annotated[int, Query(ge=1, le=50)] = 3) -> dict[str, Any]:
         return engine.timeline(cycles)
 
-    @app.get(
+    @read_get(
         "/api/v1/spat",
         summary="SPaT: per signal group (one link each) its SAE J2735 movement state and the "
         "window of its next change (minEndTime, maxEndTime, likelyTime; seconds and TimeMarks)",
@@ -295,7 +370,7 @@ def create_app(
             raise HTTPException(503, "starting: no SPaT yet")
         return message
 
-    @app.get(
+    @read_get(
         "/api/v1/nema",
         summary="The NEMA map: the phases of each stage, each signal group's phase, the detector "
         "channels, and atspm's detector configuration",
@@ -303,7 +378,7 @@ def create_app(
     def get_nema() -> dict[str, Any]:
         return engine.nema_info()
 
-    @app.get(
+    @read_get(
         "/api/v1/events.csv",
         summary="The hi-res event log (Indiana enumerations: TimeStamp,DeviceId,EventId,"
         "Parameter; UTC to the tenth), oldest first, since <= TimeStamp < until",
@@ -338,12 +413,12 @@ def create_app(
         }
         return Response("\n".join(lines) + "\n", media_type="text/csv", headers=headers)
 
-    @app.get("/api/v1/cameras", summary="The cameras and their health")
+    @read_get("/api/v1/cameras", summary="The cameras and their health")
     def cameras() -> dict[str, Any]:
         health = engine.snapshot.get("health", {}).get("cameras", {}) if engine.snapshot else {}
         return {"cameras": [{"name": n, **health.get(n, {})} for n in engine.site.camera_names]}
 
-    @app.get(
+    @read_get(
         "/api/v1/cameras/{name}.jpg",
         summary="The latest annotated frame of a camera (boxes, ids, sectors, counts; over a "
         "calibrated camera's lanes, sectors and metre grid)",
@@ -368,7 +443,7 @@ def create_app(
             headers={"X-Frame-Index": str(cached[0]), "Cache-Control": "no-store"},
         )
 
-    @app.get(
+    @read_get(
         "/api/v1/stream",
         summary="Server-sent events: state (on each signal change, and each second), spat (when "
         "a signal group's state or window moves), interval, event; resume with Last-Event-ID or "
@@ -381,10 +456,13 @@ def create_app(
         after: Annotated[int | None, Query(ge=0, le=2**62)] = None,
         last_event_id: Annotated[str | None, Header()] = None,
         max_events: Annotated[int | None, Query(ge=1, le=1_000_000)] = None,
+        max_s: Annotated[float | None, Query(gt=0, le=86_400)] = None,
     ) -> StreamingResponse:
+        """``max_events`` / ``max_s``: end the stream after that many events or seconds."""
         start = after
-        if start is None and last_event_id and last_event_id.isdigit():
-            start = int(last_event_id)
+        until = None if max_s is None else time.monotonic() + max_s
+        if start is None and last_event_id and _EVENT_ID.fullmatch(last_event_id):
+            start = int(last_event_id)  # ASCII digits, at most 18: '²' or 5000 digits are ignored
         if start is None:
             start = engine.broadcaster.last
 
@@ -395,6 +473,8 @@ def create_app(
             yield "retry: 2000\n\n"
             while True:
                 if await request.is_disconnected():
+                    return
+                if until is not None and time.monotonic() >= until:
                     return
                 items = engine.broadcaster.since(seen)
                 if items and items[0][0] > seen + 1:

@@ -23,12 +23,14 @@ from __future__ import annotations
 import logging
 import math
 import queue
+import re
 import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit, urlunsplit
 
 import cv2
 import numpy as np
@@ -40,6 +42,35 @@ log = logging.getLogger(__name__)
 POLL_S = 0.05  # the longest real wait between two looks at the clock while a read runs
 
 STREAM_PREFIXES = ("rtsp://", "rtsps://", "rtmp://", "http://", "https://", "udp://", "tcp://")
+
+
+_SECRET_KEYS = re.compile(r"(?i)^(pass(word)?|pwd|token|key|secret|auth|sig(nature)?)$")
+
+
+def shown_source(source: str | int | Path) -> str:
+    """``source`` as it may be shown or stored: a stream URL's user and password, and the values
+    of query parameters that look like secrets, replaced by ``***``.
+
+    >>> shown_source("rtsp://admin:hunter2@10.0.0.7:554/stream1?token=abc&ch=1")
+    'rtsp://***@10.0.0.7:554/stream1?token=***&ch=1'
+    >>> shown_source("clip.mp4"), shown_source(0)
+    ('clip.mp4', '0')
+    """
+    text = str(source)
+    if not is_stream(source) or text.isdigit():
+        return text
+    try:
+        parts = urlsplit(text)
+    except ValueError:
+        return "<a stream URL that does not parse>"
+    netloc = parts.netloc
+    if "@" in netloc:
+        netloc = "***@" + netloc.rsplit("@", 1)[1]
+    query = "&".join(
+        f"{k}=***" if _SECRET_KEYS.match(k) else (f"{k}={v}" if sep else k)
+        for k, sep, v in (item.partition("=") for item in parts.query.split("&") if item)
+    )
+    return urlunsplit((parts.scheme, netloc, parts.path, query, parts.fragment))
 
 
 def is_stream(source: str | int | Path) -> bool:
@@ -123,6 +154,7 @@ class FrameSource:
             )
         self.source = source
         self.stream = is_stream(source)
+        self.shown = shown_source(source)  # in every message and log line: no credentials
         self.every = every
         self.read_timeout_s = read_timeout_s
         self.max_retries = max_retries
@@ -150,7 +182,7 @@ class FrameSource:
         elif self.stream:
             self.source_fps = math.nan  # timed by the clock
         else:
-            raise ValueError(f"{source}: the file has no frame rate; pass fps")
+            raise ValueError(f"{self.shown}: the file has no frame rate; pass fps")
         self.frame_count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0) if not self.stream else 0
 
     @property
@@ -172,7 +204,7 @@ class FrameSource:
     def _open_checked(self) -> Any:
         cap = self._open()
         if cap is None and not self.stream:
-            raise ValueError(f"cannot decode video file {self.source}: not a readable video")
+            raise ValueError(f"cannot decode video file {self.shown}: not a readable video")
         if cap is None:
             cap = self._reopen_with_backoff(first=True)
         return cap
@@ -185,12 +217,12 @@ class FrameSource:
             if cap is not None:
                 if not first:
                     self.reconnects += 1
-                log.warning("reconnected to %s after %d attempt(s)", self.source, attempt)
+                log.warning("reconnected to %s after %d attempt(s)", self.shown, attempt)
                 return cap
-            log.warning("cannot open %s (attempt %d/%d)", self.source, attempt, self.max_retries)
+            log.warning("cannot open %s (attempt %d/%d)", self.shown, attempt, self.max_retries)
             wait = min(self.backoff_max_s, max(wait * 2.0, 1e-3))
         raise OSError(
-            f"stream {self.source} unreachable after {self.max_retries} retries "
+            f"stream {self.shown} unreachable after {self.max_retries} retries "
             f"(back-off {self.backoff_s:g}-{self.backoff_max_s:g} s)"
         )
 
@@ -270,7 +302,7 @@ class FrameSource:
                 if item is None:
                     log.warning(
                         "no frame from %s for %.1f s: reconnecting",
-                        self.source,
+                        self.shown,
                         self.read_timeout_s,
                     )
                     stop.set()
@@ -284,10 +316,10 @@ class FrameSource:
                     if not self.stream:
                         if position == 0:
                             raise ValueError(
-                                f"cannot decode video file {self.source}: no frame could be read"
+                                f"cannot decode video file {self.shown}: no frame could be read"
                             )
                         return  # the file ended
-                    log.warning("stream %s dropped: reconnecting", self.source)
+                    log.warning("stream %s dropped: reconnecting", self.shown)
                     stop.set()
                     cap = self._reopen_with_backoff()
                     frames, stop, watch = self._start_reader(cap)

@@ -62,8 +62,23 @@
     return v.toFixed(digits);
   }
 
+  // Beyond loopback every read needs a token: asked once, kept in a same-site cookie that
+  // fetch and EventSource send with every request (an EventSource cannot send a header).
+  let asked = false;
+  function askToken() {
+    if (asked) return;
+    asked = true;
+    const t = window.prompt("This junction needs a read token (ask its operator):");
+    if (!t) return;
+    const secure = location.protocol === "https:" ? "; Secure" : "";
+    document.cookie =
+      "signalsight_token=" + encodeURIComponent(t.trim()) + "; path=/; SameSite=Strict" + secure;
+    location.reload();
+  }
+
   function fetchJSON(path) {
     return fetch(API + path, { cache: "no-store" }).then((r) => {
+      if (r.status === 401) askToken();
       if (!r.ok) throw new Error(path + ": HTTP " + r.status);
       return r.json();
     });
