@@ -83,6 +83,7 @@ def test_sigkill_loses_no_stored_interval(tmp_path):
     con = sqlite3.connect(db)
     assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     stored = con.execute("SELECT seq FROM intervals").fetchall()
+    last_end = con.execute("SELECT MAX(end_s) FROM intervals").fetchone()[0]
     con.close()
     assert len(stored) >= len(seen)
 
@@ -97,6 +98,12 @@ def test_sigkill_loses_no_stored_interval(tmp_path):
             assert kept[row["seq"]] == row
         runs = _get(port, "/api/v1/runs")["runs"]
         assert [r["run_id"] for r in runs] == [1, 2]
+        # issue 28: the restarted site goes on from SUMO's state at the last stored interval,
+        # not from its begin time, and the signal starts with the guard's clearance
+        assert state["t_s"] >= last_end - 1e-6
+        service = [e for e in _get(port, "/api/v1/events?limit=1000")["events"]
+                   if e.get("kind") == "service" and e.get("run_id") == 2]  # fmt: skip
+        assert service and service[0].get("resumed_from_s") == pytest.approx(last_end)
         old = {e["seq"] for e in _get(port, "/api/v1/events?limit=1000")["events"]}
         assert {e["seq"] for e in events} <= old
     finally:

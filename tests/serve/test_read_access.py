@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import socket
+import ssl
 import subprocess
 import sys
 import time
@@ -161,7 +162,8 @@ def test_serve_answers_over_https_with_a_certificate_the_test_made(tmp_path):
         deadline = time.monotonic() + 120
         while True:
             try:
-                r = httpx.get(f"https://127.0.0.1:{port}/api/v1/runs", verify=str(cert))
+                trust = ssl.create_default_context(cafile=str(cert))
+                r = httpx.get(f"https://127.0.0.1:{port}/api/v1/runs", verify=trust)
                 break
             except httpx.TransportError:
                 if time.monotonic() > deadline or proc.poll() is not None:

@@ -142,3 +142,13 @@ class SignalSequencer:
         self._state = self._guard.take_over(t_s, reason)
         self.transitions.append(Transition(t_s, self._state))
         return self._state
+
+    def resume(self, t_s: float, shown: str, reason: str) -> SignalState:
+        """Take the lights back after a restart from a saved simulation: what they show there is
+        taken as shown from ``t_s`` (its yellows from now, so each gets its whole minimum), then
+        cleared as a take-over clears (:meth:`take_over`): yellow, red clearance, then the
+        fallback plan for a cycle before the controller decides again."""
+        self.transitions.clear()
+        self._guard.monitor.observe(t_s, shown)
+        self._guard.last_links = shown
+        return self.take_over(t_s, reason)

@@ -44,6 +44,7 @@ from signalsight.control.spat import GroupClock, guard_deadlines, spat
 from signalsight.control.state import Interval, SignalState
 from signalsight.serve.config import ServeConfig
 from signalsight.serve.events import Broadcaster, LiveEventLog
+from signalsight.serve.resume import find_resume, save_resume
 from signalsight.serve.sites import CameraSite, SimulatedSite, build_site
 from signalsight.serve.snapshot import build_snapshot, planned_greens_s
 from signalsight.serve.store import HiResRow, Store
@@ -94,6 +95,12 @@ class LiveJunction:
         self.site: SimulatedSite | CameraSite = build_site(
             config, self.events, workdir, speed=speed
         )
+        # a simulated site started again on its database goes on from its last saved interval
+        self.resume = (
+            find_resume(getattr(store, "path", ":memory:"), config, self.site.end_s)
+            if isinstance(self.site, SimulatedSite)
+            else None
+        )
         self.run_id = store.start_run(
             {
                 "config": config.source,
@@ -101,13 +108,16 @@ class LiveJunction:
                 "controller": config.controller,
                 "speed": speed,
                 "mode": self.site.kind,
+                "resumed_from_s": None if self.resume is None else self.resume.t_s,
             }
         )
         self.events.run_id = self.run_id
         self.lock = threading.RLock()
         self.step_s = config.step_s
         self.k = 0
-        self.t_s = self.site.begin_s
+        if self.resume is not None:
+            self.k = round((self.resume.t_s - self.site.begin_s) / self.step_s)
+        self.t_s = self.site.begin_s + self.k * self.step_s
         self._opened = False
         self._interval_start = self.t_s
         self._interval: dict[str, int] = dict.fromkeys(self.site.lanes, 0)
@@ -145,9 +155,12 @@ class LiveJunction:
         with self.lock:
             if self._opened:
                 return
-            self.site.open()
             if isinstance(self.site, SimulatedSite):
+                resume = None if self.resume is None else (self.t_s, self.resume.state)
+                self.site.open(resume=resume)
                 self.site.wiring.approach_errors = None  # evaluation only: not kept live
+            else:
+                self.site.open()
             self._open_hires()
             self._group_clock.update(self.t_s, self.site.sequencer.guard.last_links)
             self._opened = True
@@ -158,6 +171,8 @@ class LiveJunction:
                 mode=self.site.kind,
                 controller=self.site.controller_name,
                 speed=self.speed,
+                resumed_from_s=None if self.resume is None else self.t_s,
+                resumed_run=None if self.resume is None else self.resume.run_id,
             )
             self._publish_state(force=True)
 
@@ -318,6 +333,9 @@ class LiveJunction:
             if rec is not None:  # stored: what the log keeps in memory is the interval under way
                 del rec.events[: len(events)]
         self.broadcaster.publish("interval", record)
+        if isinstance(self.site, SimulatedSite):  # what a restart goes on from
+            db = getattr(self.store, "path", ":memory:")
+            save_resume(db, self.config, self.site, self.t_s, self.run_id)
         self._interval_start = self.t_s
         self._interval = dict.fromkeys(self.site.lanes, 0)
         self._excluded = set()

@@ -234,7 +234,9 @@ class SimulatedSite(_SiteBase):
         self.lanes = self.prepared.lanes
         self._sumo: Any = None
 
-    def open(self) -> None:
+    def open(self, resume: tuple[float, Path] | None = None) -> None:
+        """Start SUMO and the wiring; ``resume``: (time, state file) of a saved simulation to
+        go on from (SUMO's ``loadState``), the guard clearing what the lights show there."""
         from signalsight.sim.runner import sumo_args
         from signalsight.sim.sumo import import_libsumo
         from signalsight.sim.wiring import Wiring, make_controller, make_vision
@@ -247,8 +249,17 @@ class SimulatedSite(_SiteBase):
         assert vision is not None and controller is not None
         sumo.start(sumo_args(self.prepared, self.run_config, self.workdir, extra))
         self._sumo = sumo
+        if resume is not None:
+            sumo.simulation.loadState(str(resume[1]))
         self.wiring = Wiring(
-            sumo, self.prepared, self.run_config, controller, vision, self.events, queues=True
+            sumo,
+            self.prepared,
+            self.run_config,
+            controller,
+            vision,
+            self.events,
+            queues=True,
+            resume_s=None if resume is None else resume[0],
         )
         self.sequencer = self.wiring.sequencer
         self.health = self.wiring.checked
@@ -262,6 +273,10 @@ class SimulatedSite(_SiteBase):
     def use(self, controller: Controller, name: str) -> None:
         super().use(controller, name)
         self.wiring.watched = self.watched
+
+    def save_state(self, path: Path) -> None:
+        """SUMO's state now (``saveState``): what a restart goes on from."""
+        self._sumo.simulation.saveState(str(path))
 
     def tick(self, k: int, t: float) -> CheckedMeasurements | None:
         return self.wiring.tick(k, t)

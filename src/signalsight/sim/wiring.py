@@ -152,7 +152,10 @@ class Wiring:
         events: EventLog,
         *,
         queues: bool | None = None,
+        resume_s: float | None = None,
     ) -> None:
+        """``resume_s``: SUMO was loaded from a saved state at this time; the guard takes the
+        lights it shows and clears them (:meth:`SignalSequencer.resume`) instead of starting."""
         spec = get_controller(config.controller)
         queues = spec.needs_queues if queues is None else queues
         self.sumo, self.prepared, self.config, self.events = sumo, prepared, config, events
@@ -207,7 +210,14 @@ class Wiring:
                 self.loops = _virtual_loops(sumo, vision, prepared.junction.lanes)
         else:
             self.watched = WatchedController(controller, self.sequencer.guard)
-            self.sequencer.start(prepared.begin_s)
+            if resume_s is None:
+                self.sequencer.start(prepared.begin_s)
+            else:
+                shown = self.head.shown()
+                self.head.last_state = shown
+                self.sequencer.resume(
+                    resume_s, shown, f"resumed from the state saved at {resume_s:g} s"
+                )
             if self.hires is not None:
                 self.hires.signal(prepared.begin_s, self.head.last_state)
 
