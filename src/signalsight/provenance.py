@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import platform
 import sys
 from collections.abc import Sequence
@@ -38,13 +39,20 @@ def package_versions(packages: Sequence[str] = PACKAGES) -> dict[str, str | None
 
 
 def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """The command line (``sys.argv`` unless given), package versions, Python and platform."""
-    return {
+    """The command line (``sys.argv`` unless given), package versions, Python and platform (and
+    the SUMO a run through TraCI used, where it is not the wheels')."""
+    out = {
         "command": " ".join(["signalsight", *(argv if argv is not None else sys.argv[1:])]),
         "versions": package_versions(),
         "python": platform.python_version(),
         "platform": platform.platform(),
     }
+    from signalsight.sim.sumo import SUMO_API_ENV
+
+    if os.environ.get(SUMO_API_ENV) == "traci":
+        out["sumo_api"] = "traci"
+        out["sumo"] = sumo_binary_version()
+    return out
 
 
 @functools.cache
@@ -83,6 +91,28 @@ def build_identity(*, vision: bool = False) -> dict[str, Any]:
     source, SUMO's versions and, for a run through the cameras, the bundled model's hash."""
     versions = package_versions(("signalsight", "eclipse-sumo", "libsumo", "sumolib"))
     out: dict[str, Any] = {"versions": versions, "source": source_hash()}
+    from signalsight.sim.sumo import SUMO_API_ENV
+
+    if os.environ.get(SUMO_API_ENV) == "traci":  # another SUMO than the wheels': its own version
+        out["sumo_api"] = "traci"
+        out["sumo"] = sumo_binary_version()
     if vision:
         out["model"] = model_hash()
     return out
+
+
+@functools.cache
+def sumo_binary_version() -> str:
+    """The first line of ``sumo --version`` of the binary runs use (e.g. an older SUMO's through
+    TraCI), or ``unknown``."""
+    import subprocess
+
+    from signalsight.sim.network import sumo_binary
+
+    try:
+        out = subprocess.run(
+            [sumo_binary("sumo"), "--version"], capture_output=True, text=True, timeout=60
+        ).stdout
+    except (OSError, RuntimeError, subprocess.SubprocessError):
+        return "unknown"
+    return next((line.strip() for line in out.splitlines() if line.strip()), "unknown")

@@ -271,3 +271,17 @@ def test_bad_rules_or_metric_are_one_line_before_the_run(tmp_path, capsys, argv,
     assert main([*base, *argv]) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert err[-1].startswith("signalsight: error:") and match in err[-1], err
+
+
+def test_another_sumo_through_traci_changes_the_stores_key(monkeypatch):
+    """A run on an older SUMO through TraCI (RESCO's 1.9.2) never reuses a row of the wheels'."""
+    import signalsight.provenance as prov
+    from signalsight.experiments.compare.tasks import Task
+    from signalsight.sim.sumo import SUMO_API_ENV
+
+    (spec,) = parse_scenarios("80/20")
+    wheels = Task(spec, "fixed", 0).key()
+    monkeypatch.setenv(SUMO_API_ENV, "traci")
+    monkeypatch.setattr(prov, "sumo_binary_version", lambda: "Eclipse SUMO sumo Version 1.9.2")
+    assert Task(spec, "fixed", 0).key() != wheels
+    assert prov.provenance([])["sumo"] == "Eclipse SUMO sumo Version 1.9.2"
