@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import statistics
 import sys
 import tempfile
@@ -78,24 +77,6 @@ CONFIGS: dict[str, dict[str, Any]] = {
     },
 }
 STEP_S, YELLOW_S, MAX_DISTANCE_M = 10, 3, 200.0
-
-
-def _sumo() -> Any:
-    if os.environ.get("SIGNALSIGHT_SUMO_API") == "traci":
-        import sumo
-        import traci
-
-        os.environ.setdefault("SUMO_HOME", str(sumo.SUMO_HOME))
-        return traci
-    import libsumo
-
-    return libsumo
-
-
-def _binary() -> str:
-    import sumo
-
-    return str(Path(sumo.SUMO_HOME) / "bin" / "sumo")
 
 
 def _greens_and_yellows(traci: Any, tl: str) -> tuple[list[Any], dict[tuple[int, int], int]]:
@@ -180,13 +161,23 @@ def resco_delay(tripinfo: Path, routes: list[Path], end_s: float) -> tuple[float
 
 def run_one(sumocfg: Path, name: str, controller: str, seed: int) -> dict[str, Any]:
     from signalsight.sim.netscenario import load_sumocfg
+    from signalsight.sim.network import sumo_binary
+    from signalsight.sim.sumo import import_libsumo
     from signalsight.sim.trips import trip_metrics
 
-    traci = _sumo()
+    traci = import_libsumo()  # or TraCI, under SIGNALSIGHT_SUMO_API=traci
     scenario = load_sumocfg(sumocfg)
     with tempfile.TemporaryDirectory(prefix="resco-ref-") as tmp:
         out = Path(tmp) / "tripinfo.xml"
-        args = [_binary(), "-c", str(sumocfg), "--seed", str(seed), "--time-to-teleport", "-1"]
+        args = [
+            sumo_binary("sumo"),
+            "-c",
+            str(sumocfg),
+            "--seed",
+            str(seed),
+            "--time-to-teleport",
+            "-1",
+        ]
         args += ["--tripinfo-output", str(out), "--tripinfo-output.write-unfinished", "true"]
         args += ["--no-step-log", "true", "--no-warnings", "true"]
         started = time.perf_counter()

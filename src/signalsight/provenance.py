@@ -47,12 +47,7 @@ def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(),
     }
-    from signalsight.sim.sumo import SUMO_API_ENV
-
-    if os.environ.get(SUMO_API_ENV) == "traci":
-        out["sumo_api"] = "traci"
-        out["sumo"] = sumo_binary_version()
-    return out
+    return {**out, **_other_sumo()}
 
 
 @functools.cache
@@ -91,14 +86,19 @@ def build_identity(*, vision: bool = False) -> dict[str, Any]:
     source, SUMO's versions and, for a run through the cameras, the bundled model's hash."""
     versions = package_versions(("signalsight", "eclipse-sumo", "libsumo", "sumolib"))
     out: dict[str, Any] = {"versions": versions, "source": source_hash()}
-    from signalsight.sim.sumo import SUMO_API_ENV
-
-    if os.environ.get(SUMO_API_ENV) == "traci":  # another SUMO than the wheels': its own version
-        out["sumo_api"] = "traci"
-        out["sumo"] = sumo_binary_version()
+    out.update(_other_sumo())
     if vision:
         out["model"] = model_hash()
     return out
+
+
+def _other_sumo() -> dict[str, str]:
+    """Under TraCI (another SUMO than the wheels'), that SUMO's own version; else nothing."""
+    from signalsight.sim.sumo import SUMO_API_ENV
+
+    if os.environ.get(SUMO_API_ENV) != "traci":
+        return {}
+    return {"sumo_api": "traci", "sumo": sumo_binary_version()}
 
 
 @functools.cache

@@ -404,6 +404,8 @@ class MaxPressureConfig:
             raise ValueError(f"hold_s must be >= 0 s, got {self.hold_s}")
         if self.max_green_s is not None and not self.max_green_s > 0:
             raise ValueError(f"max_green_s must be > 0 s, got {self.max_green_s}")
+        if not isinstance(self.downstream, bool):
+            raise ValueError(f"downstream must be true or false, got {self.downstream!r}")
         if self.queue not in MAX_PRESSURE_QUEUES:
             raise ValueError(
                 f"queue must be one of {', '.join(MAX_PRESSURE_QUEUES)}, got {self.queue!r}"
@@ -454,20 +456,12 @@ class MaxPressureController:
     def decide(self, t_s: float, measurements: Measurements, state: SignalState) -> Decision:
         if state.interval is not Interval.GREEN:
             return HOLD
-        q = measurements.queue_veh
-        if not self.config.downstream:
-            q = {}  # exit lanes count nothing; the approach lanes below
-            q.update(
-                {lane: n for lane, n in measurements.queue_veh.items() if lane in self._approach}
-            )
+        q = dict(measurements.queue_veh)
+        if not self.config.downstream:  # the exit lanes count nothing
+            q = {lane: n for lane, n in q.items() if lane in self._approach}
         if self.config.queue == "stopped":
-            q = {
-                **q,
-                **{
-                    lane: a.halted_veh if a.stopped_veh is None else a.stopped_veh
-                    for lane, a in measurements.approach.items()
-                },
-            }
+            for lane, a in measurements.approach.items():
+                q[lane] = a.halted_veh if a.stopped_veh is None else a.stopped_veh
         pressure = [stage_pressure(m, q) for m in self.config.movements]
         others = [k for k in range(len(pressure)) if k != state.stage]
         # ties go to the stage that comes first after the current one in program order

@@ -167,18 +167,6 @@ def stage_movements(junction: Junction) -> tuple[tuple[tuple[str, str], ...], ..
     return tuple(out)
 
 
-def _flag(value: Any) -> bool:
-    """A yes/no option from the command line (``true``/``false``, ``1``/``0``) or Python."""
-    if isinstance(value, bool):
-        return value
-    text = str(value).strip().lower()
-    if text in ("true", "1", "yes"):
-        return True
-    if text in ("false", "0", "no"):
-        return False
-    raise ValueError(f"expected true or false, got {value!r}")
-
-
 def _max_pressure(ctx: ControllerContext) -> Controller:
     resco = ctx.rule_set == "resco"  # RESCO's own max-pressure settings are the defaults there
     hold = ctx.options.get("hold_s")
@@ -190,7 +178,7 @@ def _max_pressure(ctx: ControllerContext) -> Controller:
             hold_s=hold,
             max_green_s=None if top is None else float(top),
             queue=str(_option(ctx, "queue", "stopped" if resco else "vehicles")),
-            downstream=_flag(_option(ctx, "downstream", not resco)),
+            downstream=_option(ctx, "downstream", not resco),
         )
     )
 
