@@ -425,14 +425,18 @@ def soak(args: argparse.Namespace) -> int:
     results = ctx.Queue()
     stream = StreamReader(port)
     stream.start()
-    loader = ctx.Process(
-        target=load_process, args=(port, args.clients, args.seed, stop_load, results), daemon=True
-    )
-    loader.start()
+    loader = None
+    if args.clients > 0:
+        loader = ctx.Process(
+            target=load_process,
+            args=(port, args.clients, args.seed, stop_load, results),
+            daemon=True,
+        )
+        loader.start()
     print(
         f"server pid {proc.pid} on {HOST}:{port} ready in {ready_s:.1f} s; "
-        f"{args.clients} load clients (pid {loader.pid}); soak to t = {args.duration:g} s "
-        f"at speed {args.speed:g}",
+        f"{args.clients} load clients (pid {None if loader is None else loader.pid}); soak to "
+        f"t = {args.duration:g} s at speed {args.speed:g}",
         flush=True,
     )
 
@@ -459,12 +463,16 @@ def soak(args: argparse.Namespace) -> int:
         finished = bool(last_state.get("finished")) or t_s >= args.duration - 1e-6
         if now >= next_sample or finished:
             rss, hwm = rss_mb(proc.pid)
+            control_pid = (last_state.get("control") or {}).get("pid")
+            crss, chwm = rss_mb(control_pid) if control_pid else (None, None)
             samples.append(
                 {
                     "wall_s": round(now - started, 2),
                     "t_s": t_s,
                     "rss_mb": None if rss is None else round(rss, 2),
                     "hwm_mb": None if hwm is None else round(hwm, 2),
+                    "control_rss_mb": None if crss is None else round(crss, 2),
+                    "control_hwm_mb": None if chwm is None else round(chwm, 2),
                     "behind_s": last_state.get("behind_s"),
                 }
             )
@@ -486,13 +494,16 @@ def soak(args: argparse.Namespace) -> int:
 
     # stop the load, let the stream drain, check nothing is left unread, stop the server
     stop_load.set()
-    try:
-        load = results.get(timeout=60)
-    except Exception:  # the load process died: report what we can
-        load = {"error": "no result from the load process"}
-    loader.join(timeout=10)
-    if loader.is_alive():
-        loader.kill()
+    if loader is None:
+        load = {"error": "no load (--clients 0)", "overall": {"non_200": 0}}
+    else:
+        try:
+            load = results.get(timeout=60)
+        except Exception:  # the load process died: report what we can
+            load = {"error": "no result from the load process"}
+        loader.join(timeout=10)
+        if loader.is_alive():
+            loader.kill()
     quiet_until = time.monotonic() + 10.0
     while time.monotonic() < quiet_until and time.monotonic() - stream.last_event_at < 2.0:
         time.sleep(0.2)
@@ -506,12 +517,28 @@ def soak(args: argparse.Namespace) -> int:
     frames = {name: h.get("frames") for name, h in sorted(health.items())}
     counted = sum((last_state.get("counts_since_start") or {}).values())
 
+    def growth(key: str) -> dict[str, Any]:
+        warm = [s for s in samples if s["t_s"] >= warmup and s.get(key) is not None]
+        if len(warm) < 2:
+            return {"start_mb": None, "end_mb": None, "growth_mb": None, "mb_per_sim_h": None}
+        per_min = slope([s["t_s"] / 60.0 for s in warm], [s[key] for s in warm])
+        return {
+            "start_mb": warm[0][key],
+            "end_mb": warm[-1][key],
+            "growth_mb": round(warm[-1][key] - warm[0][key], 2),
+            "mb_per_sim_h": round(60.0 * per_min, 3),
+        }
+
     warm = [s for s in samples if s["t_s"] >= warmup and s["rss_mb"] is not None]
     if warm:
         start_mb, end_mb = warm[0]["rss_mb"], warm[-1]["rss_mb"]
         per_min = slope([s["t_s"] / 60.0 for s in warm], [s["rss_mb"] for s in warm])
     else:
         start_mb = end_mb = per_min = None
+    for s_ in samples:  # the two processes together
+        a, b = s_["rss_mb"], s_.get("control_rss_mb")
+        s_["total_rss_mb"] = None if a is None or b is None else round(a + b, 2)
+    tick = ((last_state.get("control") or {}).get("tick_ms")) or {}
     behind = [s["behind_s"] for s in samples if s["behind_s"] is not None]
     holes = stream.holes()
     missed = holes + left  # a gap event's ids are among the holes: not counted twice
@@ -523,6 +550,12 @@ def soak(args: argparse.Namespace) -> int:
         "growth_mb": None if start_mb is None else round(end_mb - start_mb, 2),
         "growth_mb_per_sim_min": None if per_min is None else round(per_min, 3),
         "peak_hwm_mb": max((s["hwm_mb"] or 0.0) for s in samples) if samples else None,
+        "api": growth("rss_mb"),
+        "control": growth("control_rss_mb"),
+        "total": growth("total_rss_mb"),
+        "control_peak_hwm_mb": max((s.get("control_hwm_mb") or 0.0) for s in samples)
+        if samples
+        else None,
     }
     stream_out = {
         "ids_read": len(stream.ids),
@@ -577,6 +610,16 @@ def soak(args: argparse.Namespace) -> int:
             "mean": round(sum(behind) / len(behind), 2) if behind else None,
         },
         "overran": overran,
+        "control_tick_ms": tick,
+        "targets": {
+            "speed_within_5pct": None
+            if args.speed <= 0 or wall <= 0
+            else abs(float(last_state.get("t_s", 0.0)) / wall / args.speed - 1.0) <= 0.05,
+            "tick_p99_le_50ms": None if tick.get("p99_ms") is None else tick["p99_ms"] <= 50.0,
+            "read_p99_le_50ms": None
+            if "p99_ms" not in load.get("overall", {})
+            else load["overall"]["p99_ms"] <= 50.0,
+        },
         "load": load,
         "stream": stream_out,
         "memory": memory,
@@ -616,7 +659,7 @@ def report(r: dict[str, Any]) -> None:
         f"counted; stopped by {sv['stopped_by']} in {sv['stop_s']:.1f} s (status "
         f"{sv['exit_status']}); engine error: {sv['engine_error']}"
     )
-    if "overall" in load:
+    if "tool" in load:
         print(f"load: {load['tool']}, {load['wall_s']:.1f} s")
         print(
             f"  {'endpoint':<10}{'requests':>9}{'req/s':>8}{'p50 ms':>9}{'p95 ms':>9}"
@@ -644,6 +687,21 @@ def report(r: dict[str, Any]) -> None:
         f"{_fmt(m['growth_mb_per_sim_min'], '.3f')} MB per simulated minute (least squares); "
         f"peak {_fmt(m['peak_hwm_mb'])} MB"
     )
+    for who in ("api", "control", "total"):
+        g = m[who]
+        print(
+            f"  {who:<8} RSS {_fmt(g['start_mb'])} -> {_fmt(g['end_mb'])} MB "
+            f"({_fmt(g['growth_mb'])} MB), {_fmt(g['mb_per_sim_h'], '.2f')} MB per simulated hour"
+        )
+    t, tg = r["control_tick_ms"], r["targets"]
+    print(
+        f"targets: speed {_fmt(r['sim_per_wall'], '.2f')}x of {c['speed']:g}x "
+        f"(within 5 %: {tg['speed_within_5pct']}); control tick p50 {_fmt(t.get('p50_ms'))} ms, "
+        f"p99 {_fmt(t.get('p99_ms'))} ms, max {_fmt(t.get('max_ms'))} ms over {t.get('n')} ticks "
+        f"(p99 <= 50 ms: {tg['tick_p99_le_50ms']}); read p99 "
+        f"{_fmt(r['load'].get('overall', {}).get('p99_ms'))} ms (<= 50 ms: "
+        f"{tg['read_p99_le_50ms']})"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -652,7 +710,9 @@ def main(argv: list[str] | None = None) -> int:
         "--speed", type=float, default=2.0, help="serve --speed (default 2; 0: flat out)"
     )
     ap.add_argument("--duration", type=float, default=600.0, help="simulated seconds (default 600)")
-    ap.add_argument("--clients", type=int, default=8, help="load threads (default 8)")
+    ap.add_argument(
+        "--clients", type=int, default=8, help="load threads (default 8; 0: no load, a baseline)"
+    )
     ap.add_argument("--out", default="soak_serve.json", help="the JSON written")
     ap.add_argument("--port", type=int, default=0, help="server port (0: a free one)")
     ap.add_argument("--interval", type=float, default=None, help="serve --interval (s)")
@@ -673,8 +733,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--verbose", action="store_true", help="print each memory sample")
     args = ap.parse_args(argv)
-    if args.clients < 1 or args.duration <= 0 or args.speed < 0:
-        ap.error("expected --clients >= 1, --duration > 0 and --speed >= 0")
+    if args.clients < 0 or args.duration <= 0 or args.speed < 0:
+        ap.error("expected --clients >= 0 (0: no load), --duration > 0 and --speed >= 0")
     return soak(args)
 
 

@@ -4,4 +4,5 @@ import sys
 
 from signalsight.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # not again in a spawned child (the control process)
+    sys.exit(main())

@@ -1069,3 +1069,15 @@ def test_a_cabinet_on_its_own_timing_is_taken_over():
         assert all(cmd == shown for _, cmd, shown in rows[-100:])
         normal = [e for e in lb.events.of_kind("mode") if e["mode"] == "guard_normal"]
         assert normal and normal[-1]["t_s"] > max(e["t_s"] for e in lb.events.of_kind("fault"))
+
+
+def test_a_controller_held_by_a_lost_head_is_released_from_a_new_session():
+    # what the API does when the control process that held the head is gone (issue 28)
+    from signalsight.control.ntcip import release_controller
+
+    with loopback() as lb:
+        lb.run(3.0, fixed((8.0, 6.0)))
+        c = lb.agent.controller
+        assert c.mode != "local" and any(c.controls.values())  # held by the head
+        release_controller(lb.head.settings)  # the head itself is never told
+        assert c.mode == "local" and not any(c.controls.values())

@@ -1,7 +1,9 @@
-"""The server killed with SIGKILL mid-run and started again loses no stored interval."""
+"""The server killed with SIGKILL mid-run (its API and its control process: the machine lost)
+and started again loses no stored interval."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -45,7 +47,16 @@ def _start(db, port: int) -> subprocess.Popen:
         str(db),
     ]
     env = {k: v for k, v in os.environ.items() if not k.startswith("SIGNALSIGHT_")}
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    # a session of its own: the API and the control process die together, as in a power cut
+    return subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, start_new_session=True
+    )
+
+
+def _kill_all(proc: subprocess.Popen) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
 
 
 def _wait(proc: subprocess.Popen, port: int, ready, timeout_s: float = 120.0):
@@ -75,11 +86,10 @@ def test_sigkill_loses_no_stored_interval(tmp_path):
 
         seen = _wait(proc, port, three_intervals)
         events = _get(port, "/api/v1/events?limit=1000")["events"]
-        os.kill(proc.pid, signal.SIGKILL)  # mid-run: the engine is ticking
-        proc.wait(timeout=10)
+        _kill_all(proc)  # mid-run: the engine is ticking
     finally:
         if proc.poll() is None:
-            proc.kill()
+            _kill_all(proc)
     con = sqlite3.connect(db)
     assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     stored = con.execute("SELECT seq FROM intervals").fetchall()
@@ -109,6 +119,6 @@ def test_sigkill_loses_no_stored_interval(tmp_path):
     finally:
         proc.terminate()
         try:
-            proc.wait(timeout=20)
+            proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            _kill_all(proc)

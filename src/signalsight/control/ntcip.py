@@ -73,6 +73,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "NtcipSignalHead",
+    "release_controller",
     "supervise",
 ]
 
@@ -83,6 +84,24 @@ log = logging.getLogger(__name__)
 _STATUS_OIDS = [
     status_oid(c) for c in (StatusColumn.REDS, StatusColumn.YELLOWS, StatusColumn.GREENS)
 ]
+
+
+RELEASE_SETS = [(control_oid(c), m) for c, m in RELEASE.masks().items()]
+
+
+def release_controller(settings: NtcipSettings) -> None:
+    """Clear every command of the controller at ``settings.target`` (its own timing at once),
+    from a session of its own: what the API does when the control process that held the head is
+    gone (:mod:`signalsight.serve.process`).
+
+    Raises:
+        NtcipError: the SET was refused or not answered.
+    """
+    snmp = SnmpSession(settings)
+    try:
+        snmp.set(RELEASE_SETS)
+    finally:
+        snmp.close()
 
 
 class NtcipSignalHead:
@@ -312,7 +331,7 @@ class NtcipSignalHead:
         try:
             if release:
                 try:
-                    snmp.set([(control_oid(c), m) for c, m in RELEASE.masks().items()])
+                    snmp.set(RELEASE_SETS)
                     self._log.write(
                         "ntcip", t_s, action="release", target=str(self.settings.target)
                     )

@@ -28,7 +28,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 from urllib.parse import unquote
 
 from fastapi import Depends, FastAPI, Header, HTTPException, Query, Request
@@ -38,8 +38,11 @@ from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field
 
 from signalsight import __version__
-from signalsight.serve.engine import LiveJunction, Refused
+from signalsight.serve.engine import ControlLost, LiveJunction, Refused
 from signalsight.serve.store import HIRES_MAX
+
+if TYPE_CHECKING:
+    from signalsight.serve.process import ControlProcess
 
 __all__ = ["MAX_BODY", "RateLimit", "Tokens", "create_app"]
 
@@ -224,7 +227,7 @@ async def _send_json(send: Any, status: int, body: dict[str, Any]) -> None:
 
 
 def create_app(
-    engine: LiveJunction,
+    engine: "LiveJunction | ControlProcess",
     *,
     tokens: Tokens | None = None,
     rate: RateLimit | None = None,
@@ -307,6 +310,10 @@ def create_app(
     @app.exception_handler(Refused)
     async def refused(_: Request, exc: Refused) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    @app.exception_handler(ControlLost)
+    async def control_lost(_: Request, exc: ControlLost) -> JSONResponse:
+        return JSONResponse({"detail": f"control process lost: {exc}"}, status_code=503)
 
     # -- reads ---------------------------------------------------------------------------------
     @read_get("/api/v1/state", summary="The junction now: signal, plan, controller, health")
@@ -480,8 +487,7 @@ def create_app(
                 if items and items[0][0] > seen + 1:
                     missed = items[0][0] - seen - 1
                     yield f"event: gap\ndata: {json.dumps({'missed': missed})}\n\n"
-                for seq, kind, data in items:
-                    text = json.dumps(data, separators=(",", ":"))
+                for seq, kind, text in items:  # the JSON text, made once when published
                     yield f"id: {seq}\nevent: {kind}\ndata: {text}\n\n"
                     seen = seq
                     sent += 1

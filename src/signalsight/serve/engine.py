@@ -41,15 +41,16 @@ from signalsight.control.controllers import FixedTimeController, WebsterControll
 from signalsight.control.hires import HiResRecorder, green_termination, sidecar_doc
 from signalsight.control.nema import NemaMap
 from signalsight.control.spat import GroupClock, guard_deadlines, spat
-from signalsight.control.state import Interval, SignalState
+from signalsight.control.state import SignalState
 from signalsight.serve.config import ServeConfig
 from signalsight.serve.events import Broadcaster, LiveEventLog
 from signalsight.serve.resume import find_resume, save_resume
 from signalsight.serve.sites import CameraSite, SimulatedSite, build_site
-from signalsight.serve.snapshot import build_snapshot, planned_greens_s
+from signalsight.serve.snapshot import build_snapshot, planned_greens_s, timeline_of
 from signalsight.serve.store import HiResRow, Store
+from signalsight.serve.ticks import TickTimes
 
-__all__ = ["Broadcaster", "LiveEventLog", "LiveJunction", "Refused"]
+__all__ = ["Broadcaster", "ControlLost", "LiveEventLog", "LiveJunction", "Refused"]
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +61,11 @@ DEVICE_ID = 1  # the hi-res log's DeviceId (one junction per service)
 
 class Refused(ValueError):
     """An operator action the guard or the registry refused (HTTP 422); nothing was applied."""
+
+
+class ControlLost(RuntimeError):
+    """The control process (:mod:`signalsight.serve.process`) is gone or did not answer (HTTP
+    503); nothing was applied."""
 
 
 class LiveJunction:
@@ -148,6 +154,11 @@ class LiveJunction:
         self._detectors: Any = None  # the sensor whose detector zones' edges feed the log
         self._lane_speed_ms: dict[str, float] = {}
         self._hires_lock = threading.Lock()  # a read never sees events both stored and pending
+        self.tick_times = TickTimes()  # each tick of the loop, its lock wait included
+        self._tick_summary: dict[str, Any] = self.tick_times.summary()
+        self._tick_summary_at = -math.inf
+        # called with each new snapshot and SPaT (the control process sends them to the API)
+        self.on_publish: Callable[[dict[str, Any], dict[str, Any]], None] | None = None
 
     # -- running -------------------------------------------------------------------------------
     def open(self) -> None:
@@ -405,8 +416,10 @@ class LiveJunction:
                         continue
                     if self.behind_s > 30.0:  # far behind: catch up from now, do not burst
                         wall0, t0 = self.clock(), self.t_s
+                began = time.perf_counter()
                 with self.lock:
                     self._tick()
+                self.tick_times.add(time.perf_counter() - began)
         except Exception as exc:  # the service keeps serving what it has
             self.error = f"{type(exc).__name__}: {exc}"
             log.exception("engine stopped")
@@ -433,6 +446,8 @@ class LiveJunction:
         signal = (state.stage, state.interval.value)
         changed = signal != self._last_signal
         now = self.clock()
+        if now - self._tick_summary_at >= 1.0:  # the percentiles once a second, not each tick
+            self._tick_summary, self._tick_summary_at = self.tick_times.summary(), now
         snap = self._build_snapshot()
         self.snapshot = snap
         if changed or force or now - self._last_state_pub >= 1.0:
@@ -440,6 +455,8 @@ class LiveJunction:
             self._last_state_pub = now
             self.broadcaster.publish("state", snap)
         self._publish_spat(force=force)
+        if self.on_publish is not None:
+            self.on_publish(snap, self.spat)
 
     def spat_now(self) -> Any:
         """The SPaT at the control time now (:func:`signalsight.control.spat.spat`)."""
@@ -476,22 +493,9 @@ class LiveJunction:
         return build_snapshot(self)
 
     def timeline(self, cycles: int = 3) -> dict[str, Any]:
-        """The signal's states over the last ``cycles`` cycles (a cycle starts at stage 0's
-        green), oldest first."""
+        """The signal's states over the last ``cycles`` cycles (:func:`timeline_of`)."""
         # no lock: a slice copy of a list is atomic, so a tick in progress is not waited for
-        tr = self.site.sequencer.transitions[:]
-        t_now = self.t_s
-        starts = [
-            i for i, x in enumerate(tr) if x.state.stage == 0 and x.state.interval is Interval.GREEN
-        ]
-        first = starts[-cycles] if len(starts) >= cycles else 0
-        return {
-            "t_s": round(t_now, 3),
-            "transitions": [
-                {"t_s": round(x.t_s, 3), "stage": x.state.stage, "interval": x.state.interval.value}
-                for x in tr[first:]
-            ],
-        }
+        return timeline_of(self.site.sequencer.transitions[:], self.t_s, cycles)
 
     # -- operator actions ----------------------------------------------------------------------
     def set_plan(self, greens_s: list[float], who: str) -> dict[str, Any]:

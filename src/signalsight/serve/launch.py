@@ -3,9 +3,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import ipaddress
 import logging
+import signal
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -64,6 +66,29 @@ def _tls(certfile: Path | None, keyfile: Path | None) -> dict[str, Any]:
     return {"ssl_certfile": str(certfile), "ssl_keyfile": str(keyfile)}
 
 
+def _server_class() -> type:
+    import uvicorn
+
+    class Server(uvicorn.Server):
+        """uvicorn's server, which re-raises a SIGTERM / SIGINT it caught once it has stopped,
+        killing the process before the control process is told to stop: here the signals are
+        held (``held_signals``) and raised after :meth:`ControlProcess.stop`."""
+
+        held_signals: tuple[int, ...] = ()
+
+        @contextlib.contextmanager
+        def capture_signals(self) -> Any:
+            with super().capture_signals():
+                try:
+                    yield
+                finally:
+                    captured = getattr(self, "_captured_signals", [])
+                    self.held_signals = tuple(captured)
+                    captured.clear()
+
+    return Server
+
+
 def serve_junction(
     config: Path | None = None,
     *,
@@ -100,8 +125,7 @@ def serve_junction(
 
     from signalsight.serve.api import RateLimit, create_app
     from signalsight.serve.config import demo_config, load_config, with_head
-    from signalsight.serve.engine import LiveJunction
-    from signalsight.serve.store import SqliteStore
+    from signalsight.serve.process import ControlProcess
     from signalsight.serve.tokens import load_tokens
 
     if demo == (config is not None):
@@ -119,13 +143,14 @@ def serve_junction(
         if cfg.sumo is None or not duration > 0:
             raise ValueError("--duration takes a time > 0 s and a simulated site")
         cfg = dataclasses.replace(cfg, sumo=dataclasses.replace(cfg.sumo, end_s=duration))
-    store = SqliteStore(db)
+    if not (speed >= 0 and speed < float("inf")):
+        raise ValueError(f"--speed must be >= 0 (0: as fast as possible), got {speed}")
     workdir = Path(tempfile.mkdtemp(prefix="signalsight-serve-"))
-    engine = LiveJunction(cfg, store, workdir=workdir, speed=speed)
+    # the junction in a process of its own: no request can slow its ticks, and a crashed API
+    # leaves the signal running (signalsight.serve.process)
+    engine = ControlProcess(cfg, db, workdir=workdir, speed=speed, open_first=cfg.head == "ntcip")
+    engine.start()  # a cabinet that does not answer, a db another junction holds: one line here
     app = create_app(engine, tokens=tokens, rate=RateLimit(burst=burst))
-    if cfg.head == "ntcip":
-        engine.open()  # a cabinet that does not answer is one line here, before serving
-    engine.start()
     if on_start is not None:
         writes = "writes enabled" if tokens.writes_enabled else "read-only (no token)"
         reads = "reads need a token" if tokens.reads_need_token else "reads open"
@@ -134,14 +159,16 @@ def serve_junction(
         scheme = "https" if tls else "http"
         on_start(
             f"signalsight serve: {cfg.name} ({engine.site.kind}), run {engine.run_id}, "
-            f"db {db}, {writes}, {reads}; {scheme}://{host}:{port}/"
+            f"db {db}, control process {engine.pid}, {writes}, {reads}; "
+            f"{scheme}://{host}:{port}/"
         )
     logging.getLogger("uvicorn.access").setLevel(logging.WARNING)
-    server = uvicorn.Server(
+    server = _server_class()(
         uvicorn.Config(app, host=host, port=port, log_level="warning", lifespan="off", **tls)
     )
     try:
         server.run()
     finally:
-        engine.stop()
-        store.close()
+        engine.stop()  # the control process closes its interval and its site
+    for sig in server.held_signals:  # then die of the signal, as uvicorn would have
+        signal.raise_signal(sig)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from signalsight.control.controllers import FIXED_PLAN, FixedTimeController, WebsterController
@@ -10,7 +11,7 @@ from signalsight.control.state import Interval
 if TYPE_CHECKING:
     from signalsight.serve.engine import LiveJunction
 
-__all__ = ["build_snapshot", "planned_greens_s"]
+__all__ = ["build_snapshot", "planned_greens_s", "timeline_of"]
 
 
 def _plan_of(controller: Any) -> tuple[list[float] | None, list[float] | None]:
@@ -120,4 +121,26 @@ def build_snapshot(engine: LiveJunction) -> dict[str, Any]:
         "counts_since_start": dict(engine._totals),
         "interval": {"start_s": round(engine._interval_start, 3), "counts": dict(engine._interval)},
         "cameras": list(site.camera_names),
+        "control": {"tick_ms": engine._tick_summary},
+    }
+
+
+def timeline_of(transitions: Sequence[Any], t_now: float, cycles: int = 3) -> dict[str, Any]:
+    """The signal's states over the last ``cycles`` cycles (a cycle starts at stage 0's green),
+    oldest first: ``transitions`` are the sequencer's (``t_s``, ``state``) records, or
+    ``(t_s, stage, interval)`` tuples (what the control process sends the API)."""
+    rows = [
+        (x.t_s, x.state.stage, x.state.interval.value) if hasattr(x, "state") else tuple(x)
+        for x in transitions
+    ]
+    starts = [
+        i for i, (_, stage, interval) in enumerate(rows) if stage == 0 and interval == "green"
+    ]
+    first = starts[-cycles] if len(starts) >= cycles else 0
+    return {
+        "t_s": round(t_now, 3),
+        "transitions": [
+            {"t_s": round(t, 3), "stage": stage, "interval": interval}
+            for t, stage, interval in rows[first:]
+        ],
     }
