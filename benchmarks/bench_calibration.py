@@ -20,9 +20,8 @@ import numpy as np
 
 from signalsight.provenance import provenance
 from signalsight.vision.approach import lane_ruler
-from signalsight.vision.camera_calibration import clicked_calibration
-from signalsight.vision.lane_geometry import LaneGeometry
-from signalsight.vision.pinhole import Camera, CameraIntrinsics, CameraPose
+from signalsight.vision.calibration import clicked_calibration
+from signalsight.vision.camera import Camera, CameraIntrinsics, CameraPose, LaneGeometry
 
 
 def measure(width: int, height: int, far_m: float, noise_px: float, seeds: int) -> dict:

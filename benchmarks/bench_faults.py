@@ -22,8 +22,9 @@ from dataclasses import replace
 import cv2
 
 from signalsight.vision.camera import CameraIntrinsics, LaneGeometry, place_camera
-from signalsight.vision.faults import FaultConfig, Faults
 from signalsight.vision.render import (
+    FaultConfig,
+    Faults,
     Renderer,
     VehiclePose,
     cross_junction,

@@ -25,14 +25,14 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from signalsight.experiments.results_page import STAGES, distinct_runs
+from signalsight.experiments.paper.results_page import STAGES, distinct_runs
 
 DEFAULT_VISION_FRAMES = 14 * 900 * 5 * 4  # reproduce's default: 14 vision runs of 900 s, 4 cameras
 
 
 def _run(groups: list[str], controllers: list[str], duration: float, seed: int) -> list[dict]:
-    from signalsight.experiments.paper import paper_groups
-    from signalsight.experiments.reproduce import row_for
+    from signalsight.experiments.paper.groups import paper_groups
+    from signalsight.experiments.paper.reproduce import row_for
     from signalsight.sim.network import build_two_ring_network
     from signalsight.sim.runner import RunConfig, run_ring
     from signalsight.sim.scenario import RingScenario

@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from signalsight.experiments.counting import count_from_options
+from signalsight.experiments.evaluate.counting import count_from_options
 from signalsight.provenance import provenance
 
 ROOT = Path(__file__).resolve().parents[1] / "data" / "real-cameras"

@@ -18,8 +18,7 @@ import cv2
 import numpy as np
 
 from signalsight.experiments.parsing import parse_settings
-from signalsight.vision.detect.base import create_detector
-from signalsight.vision.detect.dataset import load_dataset
+from signalsight.vision.detect import create_detector, load_dataset
 
 ROOT = Path(__file__).resolve().parents[1] / "data" / "real-cameras"
 FRAMES = (

@@ -32,8 +32,7 @@ import cv2
 import numpy as np
 
 from signalsight.provenance import provenance
-from signalsight.vision.detect import create_detector
-from signalsight.vision.detect.darknet import write_random_weights, yolov4_tiny_cfg
+from signalsight.vision.detect import create_detector, write_random_weights, yolov4_tiny_cfg
 
 NO_VEHICLE = ("person.jpg", "horses.jpg", "giraffe.jpg", "eagle.jpg", "kite.jpg")
 PHOTOS = ("dog.jpg", *NO_VEHICLE)

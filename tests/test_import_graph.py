@@ -114,3 +114,114 @@ def test_guard_and_sequencer_share_the_state_module_not_each_other():
     assert "signalsight.control.signal" not in graph["signalsight.control.guard"]
     assert "signalsight.control.state" in graph["signalsight.control.guard"]
     assert "signalsight.control.guard" in graph["signalsight.control.signal"]
+
+
+# -- the rooms (issue 29): subpackages by job, arrows one way --------------------------------
+def _room(module: str) -> str:
+    """``vision.count``, ``experiments.paper``, ``serve``; a package's loose modules are its own
+    room (``vision``: pipeline, sensor), a top-level module is ``signalsight``."""
+    parts = module.split(".")[1:]
+    if not parts or not (SRC / parts[0]).is_dir():
+        return "signalsight"
+    if (
+        parts[0] in ("vision", "experiments")
+        and len(parts) > 1
+        and (SRC / parts[0] / parts[1]).is_dir()
+    ):
+        return f"{parts[0]}.{parts[1]}"
+    return parts[0]
+
+
+def _room_imports() -> dict[str, dict[str, list[str]]]:
+    """Per room, the rooms its modules import, with the modules that do."""
+    out: dict[str, dict[str, list[str]]] = {}
+    for path in SRC.rglob("*.py"):
+        if path.name == "__main__.py":  # ``python -m``: the command line's own entry
+            continue
+        here = _room(_module(path))
+        for imported in _imports(path):
+            there = _room(imported)
+            if there != here:
+                out.setdefault(here, {}).setdefault(there, []).append(_module(path))
+    return out
+
+
+# what each room of vision/ may import besides traffic (the folders are the pipeline's order)
+VISION_ROOMS = {
+    "vision.camera": set(),
+    "vision.detect": set(),
+    "vision.track": set(),
+    "vision.count": {"vision.camera"},
+    "vision.approach": {"vision.camera"},
+    "vision.render": {"vision.camera"},
+    "vision.calibration": {"vision.camera", "vision.count", "vision.approach"},
+    "vision": {"vision.count", "vision.detect", "vision.track", "vision.approach"},
+    "vision.io": {"vision", "vision.count", "vision.detect", "vision.track"},
+}
+# experiments/: shared text and detectors < the paper < evaluations < single commands < compare
+EXPERIMENT_ROOMS = {
+    "experiments": set(),
+    "experiments.paper": {"experiments"},
+    "experiments.train": set(),
+    "experiments.evaluate": {"experiments", "experiments.paper"},
+    "experiments.commands": {"experiments", "experiments.paper"},
+    "experiments.compare": {
+        "experiments",
+        "experiments.paper",
+        "experiments.evaluate",
+        "experiments.commands",
+    },
+}
+OUTSIDE = {"traffic", "control", "sim", "signalsight"}
+
+
+@pytest.mark.parametrize("room", sorted(VISION_ROOMS))
+def test_each_vision_room_imports_only_the_rooms_before_it(room):
+    allowed = VISION_ROOMS[room] | {"traffic", "signalsight"}
+    got = _room_imports().get(room, {})
+    bad = {r: sorted(set(m)) for r, m in got.items() if r not in allowed}
+    assert not bad, f"{room} imports {bad}"
+
+
+def test_counting_and_tracking_never_import_the_renderer():
+    got = _room_imports()
+    for room in ("vision.count", "vision.track"):
+        assert "vision.render" not in got.get(room, {}), got[room]
+
+
+@pytest.mark.parametrize("room", sorted(EXPERIMENT_ROOMS))
+def test_each_experiments_room_imports_only_the_rooms_before_it(room):
+    got = _room_imports().get(room, {})
+    bad = {
+        r: sorted(set(m))
+        for r, m in got.items()
+        if r.startswith("experiments") and r not in EXPERIMENT_ROOMS[room]
+    }
+    assert not bad, f"{room} imports {bad}"
+    assert "serve" not in got and "cli" not in got, f"{room} imports {sorted(got)}"
+
+
+def test_nothing_imports_the_cli_and_only_the_cli_imports_serve():
+    for room, rooms in _room_imports().items():
+        if room != "cli":
+            assert "cli" not in rooms, f"{room} imports the cli: {rooms['cli']}"
+            if room != "serve":
+                assert "serve" not in rooms, f"{room} imports serve: {rooms['serve']}"
+
+
+def test_no_two_modules_import_each_other_even_for_type_checkers():
+    # engine <-> snapshot was such a pair: a TYPE_CHECKING import is still an arrow
+    pairs = []
+    for path in SRC.rglob("*.py"):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        me = _module(path)
+        for m in mods:
+            p = SRC.parent / (m.replace(".", "/") + ".py")
+            if m.startswith(me + ".") or me.startswith(m + "."):
+                continue  # a package and its own modules (its face)
+            if p.is_file() and p != path:
+                back = ast.parse(p.read_text(encoding="utf-8"))
+                if any(isinstance(n, ast.ImportFrom) and n.module == me for n in ast.walk(back)):
+                    pairs.append(tuple(sorted((me, m))))
+    assert not sorted(set(pairs))

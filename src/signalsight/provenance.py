@@ -71,7 +71,7 @@ def source_hash() -> str:
 def model_hash(path: str | None = None) -> str:
     """SHA-256 (first 16 hex digits) of a detector model file (default: the bundled one)."""
     if path is None:
-        from signalsight.vision.detect.bundled import default_model_path
+        from signalsight.vision.detect import default_model_path
 
         model = default_model_path()
     else:

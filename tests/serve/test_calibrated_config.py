@@ -18,12 +18,13 @@ from signalsight.serve.config import ConfigError, config_from_mapping
 from signalsight.serve.engine import LiveJunction
 from signalsight.serve.sites import Overlay, calibrated_zones
 from signalsight.serve.store import SqliteStore
-from signalsight.vision.camera_calibration import clicked_calibration
-from signalsight.vision.camera_calibration_io import calibration_overlay, calibration_toml
-from signalsight.vision.camera_placement import place_camera
-from signalsight.vision.lane_geometry import LaneGeometry
-from signalsight.vision.pinhole import CameraIntrinsics
-from signalsight.vision.polygons import clip_to_image
+from signalsight.vision.calibration import (
+    calibration_overlay,
+    calibration_toml,
+    clicked_calibration,
+)
+from signalsight.vision.camera import CameraIntrinsics, LaneGeometry, place_camera
+from signalsight.vision.count import clip_to_image
 
 SQ = [[0, 0], [100, 0], [100, 50], [0, 50]]
 SQ2 = [[0, 50], [100, 50], [100, 100], [0, 100]]
@@ -226,7 +227,7 @@ def test_a_sector_wholly_outside_the_image_is_refused():
 
 
 def test_the_overlay_blends_the_calibration_layer_once_premultiplied(cal_dir):
-    from signalsight.vision.camera_calibration_io import load_calibration
+    from signalsight.vision.calibration import load_calibration
 
     layer, alpha = calibration_overlay(load_calibration(cal_dir / "a.toml"))
     overlay = Overlay.from_layer(layer, alpha)

@@ -19,7 +19,7 @@ from signalsight.serve.config import demo_config
 from signalsight.serve.engine import LiveJunction
 from signalsight.serve.launch import _tls, is_loopback, read_access
 from signalsight.serve.store import SqliteStore
-from signalsight.vision.stream import FrameSource, shown_source
+from signalsight.vision.io import FrameSource, shown_source
 
 WRITE = "Zq8vR2mXc4TnW7pLd9Hs3KfY6bJa1Ue5"
 READ = "k3J9wQ2xN7vB5mT8pR4sL6dF1gH0cZyA"

@@ -244,7 +244,7 @@ def test_atspm_reads_the_live_log(client, tmp_path):
     own = events[events["EventId"].isin([4, 5, 6])]
     assert len(own) > 0 and int(terminations["Total"].sum()) == len(own)
     # and the command's way: the map from GET /api/v1/nema beside the log
-    from signalsight.experiments.atspm_measures import compute
+    from signalsight.experiments.evaluate.atspm_measures import compute
 
     (tmp_path / "live.nema.json").write_text(client.get("/api/v1/nema").text)
     assert set(compute(path).summary) == {"2", "4", "6", "8"}

@@ -16,7 +16,7 @@ import pytest
 
 from signalsight.cli import main
 from signalsight.control.state import Interval, SignalState
-from signalsight.experiments.simulate import NET_ROW_KEYS, net_row
+from signalsight.experiments.commands.simulate import NET_ROW_KEYS, net_row
 from signalsight.sim.controllers import CONTROLLERS
 from signalsight.sim.fourarm import build_four_arm
 from signalsight.sim.junction import read_junction

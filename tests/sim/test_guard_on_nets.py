@@ -87,7 +87,7 @@ def test_an_unsafe_sumo_program_is_stopped_before_its_state_reaches_the_lights(
     """SUMO's actuated program with 3 s yellows under a 4 s rule: the guard judges the red SUMO
     would switch to before the step, takes the lights, and SUMO's own record of what it displayed
     shows no short yellow."""
-    from signalsight.experiments.paper import find_group
+    from signalsight.experiments.paper.groups import find_group
     from signalsight.sim import programs, wiring
     from signalsight.sim.runner import RunConfig, run
     from signalsight.sim.scenario import RingScenario

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from signalsight.cli import main
-from signalsight.experiments.simulate import NET_ROW_KEYS, net_row
+from signalsight.experiments.commands.simulate import NET_ROW_KEYS, net_row
 from signalsight.sim.controllers import CONTROLLERS
 from signalsight.sim.junction import read_junction
 from signalsight.sim.netscenario import load_sumocfg

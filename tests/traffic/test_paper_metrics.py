@@ -1,7 +1,7 @@
 import pytest
 from numpy.testing import assert_allclose
 
-from signalsight.experiments.paper import paper_groups
+from signalsight.experiments.paper.groups import paper_groups
 from signalsight.traffic.paper_metrics import (
     average_passes,
     average_speed_kmh,

@@ -3,7 +3,7 @@ import math
 import pytest
 from numpy.testing import assert_allclose
 
-from signalsight.experiments.paper import constants, paper_groups
+from signalsight.experiments.paper.groups import constants, paper_groups
 from signalsight.traffic.webster import (
     WebsterLimits,
     cycle_paper_s,

@@ -82,7 +82,9 @@ def test_the_checker_finds_forbidden_imports(source, found):
 
 def test_vision_has_modules_to_check():
     names = {p.relative_to(VISION_DIR).as_posix() for p in VISION_MODULES}
-    assert {"pipeline.py", "render.py", "count.py", "track.py", "detect/base.py"} <= names
+    assert {"pipeline.py", "render/renderer.py", "count/lane_counter.py"} <= names
+    assert {"track/tracker.py", "calibration/files.py"} <= names
+    assert {"detect/base.py", "camera/pinhole.py", "io/stream.py", "approach/view.py"} <= names
 
 
 @pytest.mark.parametrize(
@@ -104,8 +106,9 @@ def test_vision_imports_without_sumo_installed():
         "for name in ('libsumo', 'sumolib', 'traci'):\n"
         "    sys.modules[name] = None\n"
         "import signalsight.vision.pipeline, signalsight.vision.render, signalsight.vision.count\n"
-        "import signalsight.vision.track, signalsight.vision.detect, signalsight.vision.video\n"
-        "import signalsight.vision.sensor, signalsight.vision.labels\n"
+        "import signalsight.vision.track, signalsight.vision.detect, signalsight.vision.io\n"
+        "import signalsight.vision.sensor, signalsight.vision.camera, signalsight.vision.approach\n"
+        "import signalsight.vision.calibration\n"
         "leaked = sorted(m for m in sys.modules if m.startswith(('signalsight.sim', "
         "'signalsight.experiments')))\n"
         "assert not leaked, leaked\n"

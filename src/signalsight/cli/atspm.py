@@ -1,4 +1,5 @@
-"""``signalsight atspm``: parse, call :func:`~signalsight.experiments.atspm_measures.compute`,
+"""``signalsight atspm``: parse, call
+:func:`~signalsight.experiments.evaluate.atspm_measures.compute`,
 write, print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
@@ -74,8 +75,8 @@ def atspm_command(
     Examples: signalsight simulate --group 80/20 --controller actuated --sensor truth
     --hires-log run.csv; signalsight atspm run.csv --out atspm/ --json
     """
-    from signalsight.experiments.atspm_figures import write_outputs
-    from signalsight.experiments.atspm_measures import AtspmOptions, compute
+    from signalsight.experiments.evaluate.atspm_figures import write_outputs
+    from signalsight.experiments.evaluate.atspm_measures import AtspmOptions, compute
     from signalsight.experiments.parsing import parse_ints
     from signalsight.provenance import provenance
 

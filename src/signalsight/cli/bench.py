@@ -1,5 +1,5 @@
 """``signalsight bench detect``: parse, call
-:func:`~signalsight.experiments.bench_detect.bench_detect_from_options`, print."""
+:func:`~signalsight.experiments.evaluate.bench_detect.bench_detect_from_options`, print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
 
@@ -11,7 +11,7 @@ from rich.table import Table
 
 from signalsight.cli import options as opt
 from signalsight.cli.common import err, print_json
-from signalsight.experiments.bench_detect import BENCH_BACKENDS
+from signalsight.experiments.evaluate.bench_detect import BENCH_BACKENDS
 
 __all__ = ["bench_detect_command"]
 
@@ -47,7 +47,7 @@ def bench_detect_command(
 
     Example: taskset -c 0 signalsight bench detect --backends darknet,bgsub --frames 100 --json
     """
-    from signalsight.experiments.bench_detect import bench_detect_from_options
+    from signalsight.experiments.evaluate.bench_detect import bench_detect_from_options
 
     result = bench_detect_from_options(
         backends, frames=frames, batch=batch, onnx_size=onnx_size, log=err.print

@@ -1,5 +1,5 @@
 """``signalsight calibrate``: parse, call
-:func:`~signalsight.experiments.calibrate.calibrate_from_options`, print."""
+:func:`~signalsight.experiments.paper.calibrate.calibrate_from_options`, print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
 
@@ -49,7 +49,7 @@ def calibrate_command(
 
     The SUMO result is stored in the calibration cache, where ``--qmax calibrated`` finds it.
     """
-    from signalsight.experiments.calibrate import calibrate_from_options
+    from signalsight.experiments.paper.calibrate import calibrate_from_options
 
     columns = (
         TextColumn("SUMO ring sweep"),
@@ -80,7 +80,7 @@ def calibrate_command(
 
 
 def _summary_table(fit: GreenshieldsFit, source: str) -> Table:
-    from signalsight.experiments.qmax import paper_qmax_veh_h
+    from signalsight.experiments.paper.qmax import paper_qmax_veh_h
 
     table = Table(title="Greenshields calibration", caption=source)
     table.add_column("quantity")

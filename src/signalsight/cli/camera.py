@@ -1,5 +1,5 @@
 """``signalsight camera calibrate``: parse, call
-:func:`~signalsight.vision.camera_calibration_io.calibrate_from_files`, write, print."""
+:func:`~signalsight.vision.calibration.files.calibrate_from_files`, write, print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
 
@@ -60,7 +60,7 @@ def calibrate_camera_command(
     import cv2
 
     from signalsight.provenance import provenance
-    from signalsight.vision.camera_calibration_io import (
+    from signalsight.vision.calibration import (
         calibrate_from_files,
         calibration_toml,
         draw_calibration,

@@ -1,5 +1,5 @@
 """``signalsight count``: parse, call
-:func:`~signalsight.experiments.counting.count_from_options`, print."""
+:func:`~signalsight.experiments.evaluate.counting.count_from_options`, print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
 
@@ -68,7 +68,7 @@ def count_command(
     Example: signalsight count clip.mp4 --backend bgsub --lane "north=300,100 340,100 460,285
     360,288;360,288 460,285 540,360 400,360" --out counts/
     """
-    from signalsight.experiments.counting import count_from_options
+    from signalsight.experiments.evaluate.counting import count_from_options
 
     with Bars(transient=as_json) as bars:  # from the first frame on: bad input, one line
         summary = count_from_options(

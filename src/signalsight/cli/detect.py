@@ -1,4 +1,5 @@
-"""``signalsight detect``: parse, call :func:`~signalsight.experiments.detect_source.detect_source`,
+"""``signalsight detect``: parse, call
+:func:`~signalsight.experiments.commands.detect_source.detect_source`,
 print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
@@ -51,7 +52,7 @@ def detect_command(
 
     Example: signalsight detect street.jpg --conf 0.4 --out annotated/ --json
     """
-    from signalsight.experiments.detect_source import detect_source
+    from signalsight.experiments.commands.detect_source import detect_source
 
     with Bars() as bars:  # videos only, from the first frame on
         rows, n_frames, written = detect_source(

@@ -12,7 +12,7 @@ from rich.table import Table
 
 from signalsight.cli import options as opt
 from signalsight.cli.common import RunProgress, err, picked, print_json, wide_console
-from signalsight.experiments.detection import EVAL_CONDITION_CHOICES, EVAL_CONDITIONS
+from signalsight.experiments.evaluate.detection import EVAL_CONDITION_CHOICES, EVAL_CONDITIONS
 
 __all__ = ["evaluate_approach_command", "evaluate_count_command", "evaluate_detect_command"]
 
@@ -100,7 +100,10 @@ def evaluate_detect_command(
     Examples: signalsight evaluate detect --backend bgsub --seeds 0-1 --frames 60 --json;
     signalsight evaluate detect --dataset data/real-cameras --backend bundled
     """
-    from signalsight.experiments.detection import DetectEvalOptions, evaluate_detect_from_options
+    from signalsight.experiments.evaluate.detection import (
+        DetectEvalOptions,
+        evaluate_detect_from_options,
+    )
 
     options = picked(DetectEvalOptions, locals())
     unit = "images" if dataset is not None else "frames"
@@ -232,7 +235,7 @@ def evaluate_approach_command(
     import sys
 
     from signalsight.cli.reproduce import JobsShown
-    from signalsight.experiments.approach import approach_from_options
+    from signalsight.experiments.evaluate.approach import approach_from_options
     from signalsight.provenance import provenance
 
     with RunProgress("evaluate approach", quiet=quiet) as shown:
@@ -319,7 +322,7 @@ def evaluate_count_command(
 
     Example: signalsight evaluate count --fps 5 --conditions day,night,rain --json
     """
-    from signalsight.experiments.counting import evaluate_count_from_options
+    from signalsight.experiments.evaluate.counting import evaluate_count_from_options
 
     with RunProgress("evaluate count", quiet=quiet, min_interval_s=10) as shown:
         shown.start("percent", total=100)

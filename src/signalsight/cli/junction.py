@@ -1,5 +1,5 @@
 """``signalsight junction show|four-arm``: parse, call
-:func:`~signalsight.experiments.junctions.junction_info` or
+:func:`~signalsight.experiments.commands.junctions.junction_info` or
 :func:`~signalsight.sim.fourarm.build_four_arm`, print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
@@ -30,7 +30,7 @@ def show(
 
     Example: signalsight junction show --sumocfg my/junction.sumocfg
     """
-    from signalsight.experiments.junctions import junction_info
+    from signalsight.experiments.commands.junctions import junction_info
 
     info = junction_info(net, sumocfg, tls)
     if as_json:

@@ -1,4 +1,4 @@
-"""``signalsight log show``: parse, call :func:`~signalsight.experiments.safety.read_log`,
+"""``signalsight log show``: parse, call :func:`~signalsight.experiments.commands.safety.read_log`,
 print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
@@ -29,7 +29,7 @@ def show(run: Run, kind: Kind = None, as_json: opt.Json = False) -> None:
 
     Example: signalsight log show runs/80-20/ --kind refusal,fault
     """
-    from signalsight.experiments.safety import read_log, summarize_event
+    from signalsight.experiments.commands.safety import read_log, summarize_event
 
     read = read_log(run, kind)
     for number, what in read.skipped:

@@ -17,9 +17,9 @@ import typer
 from signalsight.sim.controllers import CONTROLLERS, controller_help, controller_names
 from signalsight.sim.run_types import SENSORS
 from signalsight.sim.scenario import DRIVERS
+from signalsight.vision.io import COUNTER_CHOICES
 from signalsight.vision.render import CONDITION_NAMES
 from signalsight.vision.track import TRACKER_NAMES
-from signalsight.vision.video import COUNTER_CHOICES
 
 __all__ = [
     "BACKENDS",
@@ -67,7 +67,7 @@ _DRIVER_NOTES = {"paper": "identical, deterministic", "sumo": "SUMO's default si
 def detector_backends() -> tuple[str, ...]:
     """The backends :func:`~signalsight.vision.detect.base.create_detector` knows, in the order
     of the notes above (the default, ``bundled``, first), any others after them."""
-    from signalsight.vision.detect.base import backend_names
+    from signalsight.vision.detect import backend_names
 
     order = list(_BACKEND_NOTES)
     return tuple(sorted(backend_names(), key=lambda n: order.index(n) if n in order else 99))

@@ -1,4 +1,5 @@
-"""``signalsight render``: parse, call :func:`~signalsight.experiments.render.render_rings`,
+"""``signalsight render``: parse, call
+:func:`~signalsight.experiments.commands.render.render_rings`,
 print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
@@ -11,7 +12,7 @@ from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
 
 from signalsight.cli import options as opt
 from signalsight.cli.common import Bars, err
-from signalsight.experiments.render import CAMERA_CHOICES
+from signalsight.experiments.commands.render import CAMERA_CHOICES
 from signalsight.sim.scenario import VEHICLE_MIXES
 
 __all__ = ["render_command"]
@@ -54,7 +55,7 @@ def render_command(
 
     Example: signalsight render --left 44 --right 30 --camera all --duration 120 --out cams
     """
-    from signalsight.experiments.render import render_rings
+    from signalsight.experiments.commands.render import render_rings
 
     columns = (
         TextColumn("[bold]{task.description}"),

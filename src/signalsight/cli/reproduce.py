@@ -1,5 +1,5 @@
 """``signalsight reproduce``: parse, call
-:func:`~signalsight.experiments.reproduce_run.reproduce_from_options`, print."""
+:func:`~signalsight.experiments.paper.reproduce_run.reproduce_from_options`, print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
 
@@ -10,8 +10,8 @@ import typer
 
 from signalsight.cli import options as opt
 from signalsight.cli.common import RunProgress, err, picked, print_json, wide_console
-from signalsight.experiments.reproduce import Job, job_weight
-from signalsight.experiments.reproduce_run import ReproduceRun
+from signalsight.experiments.paper.reproduce import Job, job_weight
+from signalsight.experiments.paper.reproduce_run import ReproduceRun
 from signalsight.sim.runner import RunResult
 
 __all__ = ["JobsShown", "job_label", "reproduce"]
@@ -101,7 +101,7 @@ def reproduce(
 
     Example: signalsight reproduce --out results/
     """
-    from signalsight.experiments.reproduce_run import ReproduceOptions, reproduce_from_options
+    from signalsight.experiments.paper.reproduce_run import ReproduceOptions, reproduce_from_options
 
     options = picked(ReproduceOptions, locals())
     with RunProgress("reproduce", quiet=quiet) as shown:
@@ -115,8 +115,8 @@ def reproduce(
 
 
 def _print_tables(run: ReproduceRun) -> None:
-    from signalsight.experiments.report import controller_rich_table, rich_tables
-    from signalsight.experiments.reproduce_run import vision_cost_line
+    from signalsight.experiments.paper.report import controller_rich_table, rich_tables
+    from signalsight.experiments.paper.reproduce_run import vision_cost_line
 
     rep = run.rep
     console = wide_console(118)  # Tables VII/VIII have ten columns

@@ -1,5 +1,5 @@
 """``signalsight simulate``: parse, call
-:func:`~signalsight.experiments.simulate.simulate_from_options`, print."""
+:func:`~signalsight.experiments.commands.simulate.simulate_from_options`, print."""
 
 # no `from __future__ import annotations`: typer reads the option annotations
 
@@ -179,7 +179,7 @@ only after the red clearance (>= 2 s); every stage's green starts within the max
 SUMO may switch to is judged before it reaches the lights. guard_violations counts every \
 refusal and fault, service_overrides each next stage the guard replaced to keep that bound.
     """
-    from signalsight.experiments.simulate import SimulateOptions, simulate_from_options
+    from signalsight.experiments.commands.simulate import SimulateOptions, simulate_from_options
     from signalsight.provenance import provenance
 
     options = picked(SimulateOptions, locals())

@@ -323,30 +323,6 @@ class NtcipAgent:
         return 0, 0
 
 
-def _version() -> str:
-    import subprocess
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        v = version("signalsight")
-    except PackageNotFoundError:
-        v = "unknown"
-    try:
-        from pathlib import Path
-
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            cwd=Path(__file__).parent,
-            check=False,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
-    return f"signalsight {v}" + (f" (commit {commit})" if commit else "")
-
-
 def _phases_arg(text: str) -> ControllerConfig:
     """``2,6/4,8``: barrier groups separated by ``/``, ring 1's phase first in each."""
     groups = [[int(x) for x in g.split(",") if x.strip()] for g in text.split("/")]
@@ -393,27 +369,9 @@ def main(argv: list[str] | None = None) -> int:
         "(no answer)",
     )
     ap.add_argument("--quiet", action="store_true", help="do not print what the agent shows")
-    ap.add_argument(
-        "--demo",
-        action="store_true",
-        help="run signalsight's head against the agent (manual clock), stop talking, print the "
-        "timeline as Markdown",
-    )
     args = ap.parse_args(argv)
     if args.refuse_sets is not None and args.refuse_sets not in (*ERROR_STATUS, "drop"):
         ap.error(f"--refuse-sets: expected one of {', '.join(ERROR_STATUS)} or drop")
-    if args.demo:
-        from signalsight.control.ntcip_loopback import run_loopback
-
-        run = run_loopback()
-        print(f"<!-- {_version()}: python -m signalsight.control.ntcip_agent --demo -->")
-        print(run.table())
-        print(
-            f"\nstopped talking at {run.stopped_s:.1f} s; last SET at {run.last_set_s} s; own "
-            f"timing from {run.reverted_s} s (backup time {run.backup_time_s} s); guard "
-            f"violations {run.violations}"
-        )
-        return 0
     try:
         timing = PhaseTiming(args.min_green, args.max_green, args.yellow, args.red_clear)
     except ValueError as exc:

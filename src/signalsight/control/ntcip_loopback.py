@@ -1,7 +1,7 @@
 """A recorded run of the NTCIP head against the loopback agent: signalsight's sequencer and guard
 drive :class:`~signalsight.control.ntcip_agent.NtcipAgent` through
 :class:`~signalsight.control.ntcip.NtcipSignalHead`, tick by tick, and the timeline of what was
-commanded and what the controller showed (``python -m signalsight.control.ntcip_agent --demo``,
+commanded and what the controller showed (``python -m signalsight.control.ntcip_loopback``,
 the table in docs/ntcip.md)."""
 
 from __future__ import annotations
@@ -206,3 +206,54 @@ def run_loopback(
         violations,
         tuple(events.events),
     )
+
+
+def _version() -> str:
+    import subprocess
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        v = version("signalsight")
+    except PackageNotFoundError:
+        v = "unknown"
+    try:
+        from pathlib import Path
+
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).parent,
+            check=False,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return f"signalsight {v}" + (f" (commit {commit})" if commit else "")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m signalsight.control.ntcip_loopback``: run signalsight's head against the
+    loopback agent (manual clock), stop talking, print the timeline as Markdown."""
+    import argparse
+
+    argparse.ArgumentParser(
+        prog="python -m signalsight.control.ntcip_loopback",
+        description="Run signalsight's NTCIP head against the loopback agent (a manual clock), "
+        "stop talking, and print the timeline as Markdown.",
+    ).parse_args(argv)
+    run = run_loopback()
+    print(f"<!-- {_version()}: python -m signalsight.control.ntcip_loopback -->")
+    print(run.table())
+    print(
+        f"\nstopped talking at {run.stopped_s:.1f} s; last SET at {run.last_set_s} s; own "
+        f"timing from {run.reverted_s} s (backup time {run.backup_time_s} s); guard "
+        f"violations {run.violations}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -576,7 +576,7 @@ def _hires_time(name: str, value: str | None) -> str | None:
 def _jpeg(latest: Any) -> bytes:
     import cv2
 
-    from signalsight.vision.video import annotate_frame
+    from signalsight.vision.io import annotate_frame
 
     image = latest.image
     if latest.overlay is not None and latest.overlay.keep.shape[:2] == image.shape[:2]:

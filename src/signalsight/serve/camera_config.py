@@ -2,7 +2,7 @@
 image size, calibration (``signalsight camera calibrate``) and lane sectors (checked: degenerate,
 overlapping, outside the image), what a controller needs of the cameras
 (:func:`missing_camera_input`), and the TOML a rendered run writes for its videos
-(:mod:`signalsight.serve.camera_toml` writes one for recorded videos)."""
+(:mod:`signalsight.experiments.commands.camera_toml` writes one for recorded videos)."""
 
 from __future__ import annotations
 
@@ -14,11 +14,15 @@ from typing import TYPE_CHECKING, Any
 
 from signalsight.control.junction import ConflictMatrix, Junction, Stage
 from signalsight.serve.tables import ConfigError, _rel, _table, _unknown
-from signalsight.vision.count import LaneSectors, lane_sectors_from_mapping
-from signalsight.vision.polygons import clip_to_image, overlap_px2
+from signalsight.vision.count import (
+    LaneSectors,
+    clip_to_image,
+    lane_sectors_from_mapping,
+    overlap_px2,
+)
 
 if TYPE_CHECKING:
-    from signalsight.vision.camera_calibration import CalibratedLane, CameraCalibration
+    from signalsight.vision.calibration import CalibratedLane, CameraCalibration
 
 __all__ = [
     "CameraConfig",
@@ -139,7 +143,7 @@ def parse_camera(base: Path, where: str, item: Any, lanes: set[str]) -> CameraCo
         raise ConfigError(
             f"{where}.source: expected a video file, stream URL or camera index, got {source!r}"
         )
-    from signalsight.vision.stream import is_stream
+    from signalsight.vision.io import is_stream
 
     if not is_stream(source):
         source = str(_rel(base, source, f"{where}.source"))
@@ -186,7 +190,7 @@ def parse_camera(base: Path, where: str, item: Any, lanes: set[str]) -> CameraCo
 
 
 def _load_calibration(base: Path, where: str, value: Any, size: list[int]) -> CameraCalibration:
-    from signalsight.vision.camera_calibration_io import load_calibration
+    from signalsight.vision.calibration import load_calibration
 
     path = _rel(base, value, where)
     try:

@@ -390,7 +390,7 @@ def _sumo_site(base: Path, where: str, t: dict[str, Any]) -> SumoSite:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"{where}.seed: expected an integer >= 0, got {seed!r}")
     if "rings" in t:
-        from signalsight.experiments.paper import find_group
+        from signalsight.experiments.paper.groups import find_group
 
         try:
             find_group(str(t["rings"]))

@@ -37,7 +37,7 @@ class CameraReader:
 
     # -- lockstep (a file at speed 0): the engine pulls frames up to its control time -----------
     def open_sync(self) -> None:
-        from signalsight.vision.stream import FrameSource
+        from signalsight.vision.io import FrameSource
 
         try:
             self._source: Any = FrameSource(self.source, fps=self.fps)
@@ -71,7 +71,7 @@ class CameraReader:
         self._stop.set()
 
     def _run(self) -> None:
-        from signalsight.vision.stream import FrameSource
+        from signalsight.vision.io import FrameSource
 
         while not self._stop.is_set():
             try:

@@ -200,7 +200,7 @@ class SimulatedSite(_SiteBase):
         site = config.sumo
         assert site is not None
         if site.rings is not None:
-            from signalsight.experiments.paper import find_group
+            from signalsight.experiments.paper.groups import find_group
 
             group = find_group(site.rings)
             scenario: RingScenario | NetScenario = RingScenario(
@@ -300,7 +300,7 @@ class CameraSite(_SiteBase):
         self._lockstep = speed == 0
         self._sync: list[CameraReader] = []
         from signalsight.vision.count import create_counter
-        from signalsight.vision.detect.base import create_detector
+        from signalsight.vision.detect import create_detector
         from signalsight.vision.pipeline import CameraPipeline, JunctionPipeline
         from signalsight.vision.track import create_tracker
 
@@ -330,7 +330,7 @@ class CameraSite(_SiteBase):
                 lane_camera[lane] = cam.name
             zones += calibrated_zones(cam)
             if cam.calibration is not None:
-                from signalsight.vision.camera_calibration_io import calibration_overlay
+                from signalsight.vision.calibration import calibration_overlay
 
                 self._overlays[cam.name] = Overlay.from_layer(*calibration_overlay(cam.calibration))
         # the hi-res log's map, and its detector channels on the calibrated lanes
@@ -376,7 +376,7 @@ class CameraSite(_SiteBase):
         )
 
     def open(self) -> None:
-        from signalsight.vision.stream import is_stream
+        from signalsight.vision.io import is_stream
 
         for r in self.readers.values():
             if self._lockstep and not is_stream(r.source):

@@ -3,15 +3,33 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from signalsight.control.controllers import FIXED_PLAN, FixedTimeController, WebsterController
 from signalsight.control.state import Interval
+from signalsight.serve.config import ServeConfig
 
-if TYPE_CHECKING:
-    from signalsight.serve.engine import LiveJunction
+__all__ = ["LiveView", "build_snapshot", "planned_greens_s", "timeline_of"]
 
-__all__ = ["build_snapshot", "planned_greens_s", "timeline_of"]
+
+class LiveView(Protocol):
+    """What a snapshot is read from: the engine (:class:`signalsight.serve.engine.LiveJunction`)
+    as this module sees it, so that the arrow runs one way (engine imports snapshot)."""
+
+    config: ServeConfig
+    site: Any
+    t_s: float
+    run_id: int
+    speed: float
+    behind_s: float
+    finished: bool
+    error: str | None
+    operator_plan: list[float] | None
+    _queues: dict[str, int]
+    _totals: dict[str, int]
+    _interval: dict[str, int]
+    _interval_start: float
+    _tick_summary: dict[str, Any]
 
 
 def _plan_of(controller: Any) -> tuple[list[float] | None, list[float] | None]:
@@ -57,7 +75,7 @@ def _controller_kind(name: str) -> str:
         return "?"
 
 
-def build_snapshot(engine: LiveJunction) -> dict[str, Any]:
+def build_snapshot(engine: LiveView) -> dict[str, Any]:
     """The state the API answers: signal, plan, controller, health, counts, cameras."""
     site = engine.site
     seq = site.sequencer

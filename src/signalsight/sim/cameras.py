@@ -32,24 +32,22 @@ from signalsight.vision.camera import (
     check_view,
     place_camera,
 )
-from signalsight.vision.groundtruth import (
-    CrossingEvent,
-    FrameTruth,
-    GroundTruthLog,
-    StopLineCounter,
-    stop_line_of,
-)
 from signalsight.vision.render import (
     DEFAULT_HEIGHT_M,
     DEFAULT_WIDTH_M,
     Condition,
+    CrossingEvent,
+    FrameTruth,
+    GroundTruthLog,
     RenderedFrame,
     Renderer,
     RoadScene,
+    StopLineCounter,
     VehiclePose,
+    kind_for_vclass,
     seeded_color_rgb,
+    stop_line_of,
 )
-from signalsight.vision.vehicles import kind_for_vclass
 
 __all__ = [
     "CameraRecorder",
@@ -77,7 +75,8 @@ def vehicle_poses(
     """Every vehicle's pose from libsumo (optionally only those within ``radius_m`` of a point).
 
     Each vehicle's kind (car, van, truck, bus, motorbike) comes from its SUMO vehicle class
-    (:func:`~signalsight.vision.vehicles.kind_for_vclass`). A car's SUMO default width and height
+    (:func:`~signalsight.vision.render.vehicles.kind_for_vclass`). A car's SUMO default width and
+    height
     (1.8 m x 1.5 m) are replaced by the paper's car (Giulia: 1.87 m x 1.45 m); other kinds keep
     SUMO's. SUMO's default colour (yellow) becomes a seeded colour per id (buses and trucks
     included; a truck's cargo box is drawn light grey).

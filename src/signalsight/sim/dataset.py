@@ -6,10 +6,12 @@ green), filmed by the four junction cameras with the renderer's exact ground tru
 seed (body colours, textures, sensor noise), each camera's pose (height, setback, lateral offset,
 field of view, a small aiming error) and the light levels of the condition (``jitter_condition``).
 
-The seed split (:data:`~signalsight.vision.labels.TRAIN_SEEDS`,
-:data:`~signalsight.vision.labels.EVAL_SEEDS`, :func:`~signalsight.vision.labels.check_split`), the
-evaluation convention (:func:`~signalsight.vision.labels.is_target`) and
-:class:`~signalsight.vision.labels.LabelledFrame` live in :mod:`signalsight.vision.labels`: they
+The seed split (:data:`~signalsight.vision.render.labels.TRAIN_SEEDS`,
+:data:`~signalsight.vision.render.labels.EVAL_SEEDS`,
+:func:`~signalsight.vision.render.labels.check_split`), the
+evaluation convention (:func:`~signalsight.vision.render.labels.is_target`) and
+:class:`~signalsight.vision.render.labels.LabelledFrame` live in
+:mod:`signalsight.vision.render.labels`: they
 need no SUMO.
 """
 
@@ -38,12 +40,13 @@ from signalsight.vision.camera import (
     check_view,
     place_camera,
 )
-from signalsight.vision.labels import LabelledFrame, check_split
 from signalsight.vision.render import (
     CONDITION_NAMES,
     Condition,
+    LabelledFrame,
     Renderer,
     VehiclePose,
+    check_split,
     resolve_condition,
 )
 

@@ -20,7 +20,14 @@ from types import ModuleType
 from signalsight.sim.network import SPEED_LIMIT_MS
 from signalsight.traffic.paper_metrics import average_speed_kmh, paper_measures
 
-__all__ = ["HALT_SPEED_MS", "PAPER_LAP_TIME_S", "MetricsCollector", "RunMetrics"]
+__all__ = [
+    "HALT_SPEED_MS",
+    "METRIC_ALIASES",
+    "PAPER_LAP_TIME_S",
+    "MetricsCollector",
+    "RunMetrics",
+    "metric_key",
+]
 
 HALT_SPEED_MS = 0.1  # SUMO's own halting threshold (e.g. lane.getLastStepHaltingNumber)
 PAPER_LAP_TIME_S = 180.0  # paper eq. (11): "we define the cycle time as 3 minutes"
@@ -93,3 +100,15 @@ class MetricsCollector:
             vehicles=len(ids),
             sim_time_s=duration_s,
         )
+
+
+METRIC_ALIASES = {"resco-delay": "resco_delay_s"}
+
+
+def metric_key(metric: str | None) -> str | None:
+    """The row key ``--metric`` names (an alias such as ``resco-delay``, or the key itself).
+
+    >>> metric_key("resco-delay"), metric_key("mean_stops"), metric_key(None)
+    ('resco_delay_s', 'mean_stops', None)
+    """
+    return None if metric is None else METRIC_ALIASES.get(metric, metric)

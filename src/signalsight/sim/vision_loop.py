@@ -22,7 +22,8 @@ from signalsight.traffic.paper_metrics import counting_accuracy  # its old home:
 from signalsight.vision.approach import lane_ruler
 from signalsight.vision.camera import CameraIntrinsics, LaneGeometry
 from signalsight.vision.count import create_counter, lane_strip_px, sectors_for_lane
-from signalsight.vision.detect.base import create_detector
+from signalsight.vision.detect import create_detector
+from signalsight.vision.io import AnnotatedVideo
 from signalsight.vision.pipeline import CameraPipeline, JunctionPipeline
 from signalsight.vision.sensor import (
     MissingDetector,
@@ -32,7 +33,6 @@ from signalsight.vision.sensor import (
     VisionSensor,
 )
 from signalsight.vision.track import create_tracker
-from signalsight.vision.video import AnnotatedVideo
 
 __all__ = [
     "VisionLoop",
@@ -171,7 +171,7 @@ def measuring_rig(rig: CameraRig, geometry: str, seed: int) -> CameraRig:
     4-click calibration of each (``clicked``, seeded per camera), what a real camera has."""
     if geometry == "exact":
         return rig
-    from signalsight.vision.camera_calibration import clicked_calibration
+    from signalsight.vision.calibration import clicked_calibration
 
     fitted = tuple(
         clicked_calibration(camera, rig.lanes_of(i), seed=seed * 100 + i).camera

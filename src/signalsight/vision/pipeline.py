@@ -8,7 +8,7 @@ count`` and ``evaluate count`` all run it.
 
 What else a run does with each frame hangs on the pipeline as an **observer**
 (:data:`PipelineObserver`: ``observer(camera, frame, result)``, called after the frame is tracked
-and counted): the annotated video (:class:`~signalsight.vision.video.AnnotatedVideo`), the MOT
+and counted): the annotated video (:class:`~signalsight.vision.io.video.AnnotatedVideo`), the MOT
 export and the extra counter variants of the evaluation. Observers see the result; they cannot
 change it.
 """
@@ -23,7 +23,7 @@ import numpy as np
 import supervision as sv
 
 from signalsight.vision.count import Crossing, LaneCounter, LineZoneCounter
-from signalsight.vision.detect.base import Detector, check_frame
+from signalsight.vision.detect import Detector, check_frame
 from signalsight.vision.track import Tracker
 
 __all__ = ["CameraPipeline", "FrameResult", "JunctionPipeline", "PipelineObserver"]

@@ -28,7 +28,7 @@ from signalsight.vision.approach import ApproachEstimator, LaneRuler
 if TYPE_CHECKING:  # keep this module light: run configs import VisionConfig from it
     import supervision as sv
 
-    from signalsight.vision.detect.base import Detector
+    from signalsight.vision.detect import Detector
     from signalsight.vision.pipeline import FrameResult, JunctionPipeline
 
 __all__ = [
@@ -95,7 +95,7 @@ class VisionConfig:
         geometry: where the cameras' measuring geometry (sectors, queue zones, rulers) comes
             from: ``exact``, the rendered cameras' true model; ``clicked``, a calibration of
             each camera from 4 clicked road points, as a real camera has
-            (:func:`~signalsight.vision.camera_calibration.clicked_calibration`).
+            (:func:`~signalsight.vision.calibration.from_points.clicked_calibration`).
     """
 
     backend: str = "bundled"

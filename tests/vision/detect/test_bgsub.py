@@ -6,9 +6,7 @@ import numpy as np
 import pytest
 
 from signalsight.vision.camera import CameraIntrinsics, lane_point_from_end, place_camera
-from signalsight.vision.detect import create_detector
-from signalsight.vision.detect.bgsub import BgSubConfig, BgSubDetector
-from signalsight.vision.detect.evaluate import box_iou
+from signalsight.vision.detect import BgSubConfig, BgSubDetector, box_iou, create_detector
 from signalsight.vision.render import Renderer, VehiclePose, cross_junction, get_condition
 
 # No cast shadows: a sun shadow on the road is foreground too and widens the box (a known

@@ -6,16 +6,17 @@ import onnxruntime as ort
 import pytest
 
 from signalsight.sim.dataset import labelled_frames
-from signalsight.vision.detect.base import create_detector
-from signalsight.vision.detect.bundled import (
+from signalsight.vision.detect import (
     BundledConfig,
     BundledDetector,
+    MetricsAccumulator,
+    create_detector,
     decode_centernet,
     default_model_path,
     letterbox,
+    match_frame,
 )
-from signalsight.vision.detect.evaluate import MetricsAccumulator, match_frame
-from signalsight.vision.labels import is_target
+from signalsight.vision.render import is_target
 
 
 @pytest.fixture(scope="module")

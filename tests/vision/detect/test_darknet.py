@@ -3,9 +3,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from signalsight.vision.detect import create_detector
-from signalsight.vision.detect.darknet import (
+from signalsight.vision.detect import (
     DarknetDetector,
+    create_detector,
     darknet_weight_count,
     write_random_weights,
     yolov4_tiny_cfg,

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from signalsight.vision.detect.dataset import load_dataset
+from signalsight.vision.detect import load_dataset
 
 
 def make_dataset(tmp_path, images=None, annotations=None, scenes=None, write_images=True):

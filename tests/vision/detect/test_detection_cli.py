@@ -3,7 +3,7 @@ import json
 import pytest
 
 from signalsight.cli import main
-from signalsight.experiments.detection import parse_seeds
+from signalsight.experiments.evaluate.detection import parse_seeds
 
 
 @pytest.mark.parametrize(

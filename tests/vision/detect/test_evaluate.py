@@ -3,12 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from signalsight.vision.detect.evaluate import (
-    MetricsAccumulator,
-    average_precision,
-    box_iou,
-    match_frame,
-)
+from signalsight.vision.detect import MetricsAccumulator, average_precision, box_iou, match_frame
 
 GT = [[0, 0, 10, 10], [20, 0, 30, 10], [40, 0, 50, 10]]
 

@@ -3,8 +3,7 @@ import onnx
 import pytest
 from onnx import TensorProto, helper, numpy_helper
 
-from signalsight.vision.detect import create_detector
-from signalsight.vision.detect.onnx_yolo import OnnxYoloDetector
+from signalsight.vision.detect import OnnxYoloDetector, create_detector
 
 NAMES = ["car", "person", "truck"]
 # planted rows in a 64x64 input: cx, cy, w, h, objectness, car, person, truck

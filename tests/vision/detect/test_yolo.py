@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from signalsight.vision.detect.yolo import (
+from signalsight.vision.detect import (
     COCO_NAMES,
     decode_darknet,
     decode_yolo_tensor,

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from signalsight.experiments.paper import PaperGroup, find_group, paper_groups
+from signalsight.experiments.paper.groups import PaperGroup, find_group, paper_groups
 from signalsight.sim.netscenario import NetScenario, load_sumocfg, open_net_scenario
 from signalsight.sim.scenario import DRIVERS, RingScenario
 

@@ -21,9 +21,10 @@ from typing import Any
 
 from signalsight import __version__
 from signalsight.experiments.compare.scenarios import ScenarioSpec
+from signalsight.sim.metrics import metric_key
 from signalsight.sim.run_types import SensorKind
 
-__all__ = ["BEST_FIXED", "METRIC_ALIASES", "Store", "Task", "metric_key", "metric_of", "run_task"]
+__all__ = ["BEST_FIXED", "Store", "Task", "metric_of", "run_task"]
 
 BEST_FIXED = "best-fixed"  # the fixed controller with the greens tuning found
 
@@ -93,22 +94,11 @@ class Task:
 
 
 #: ``--metric`` names that stand for a row key
-METRIC_ALIASES = {"resco-delay": "resco_delay_s"}
-
-
-def metric_key(metric: str | None) -> str | None:
-    """The row key ``--metric`` names (an alias such as ``resco-delay``, or the key itself).
-
-    >>> metric_key("resco-delay"), metric_key("mean_stops"), metric_key(None)
-    ('resco_delay_s', 'mean_stops', None)
-    """
-    return None if metric is None else METRIC_ALIASES.get(metric, metric)
-
-
 def metric_of(row: dict[str, Any], metric: str | None) -> float:
     """The headline metric of a row: on the rings SUMO's time loss per junction pass, elsewhere
     the mean time loss per vehicle (``metric`` picks another key, or an alias of
-    :data:`METRIC_ALIASES`: ``resco-delay`` is RESCO's average trip delay)."""
+    :data:`signalsight.sim.metrics.METRIC_ALIASES`:
+    ``resco-delay`` is RESCO's average trip delay)."""
     key = metric_key(metric) or (
         "sumo_time_loss_per_pass_s" if row.get("kind") == "ring" else "mean_time_loss_s"
     )
@@ -155,8 +145,8 @@ def _ring_network() -> Any:
 
 
 def _run(task: Task) -> dict[str, Any]:
-    from signalsight.experiments.reproduce import row_for
-    from signalsight.experiments.simulate import DEFAULT_NET_QMAX_VEH_H, net_row
+    from signalsight.experiments.commands.simulate import DEFAULT_NET_QMAX_VEH_H, net_row
+    from signalsight.experiments.paper.reproduce import row_for
     from signalsight.sim.runner import RunConfig, run
     from signalsight.vision.sensor import VisionConfig
 
@@ -203,7 +193,7 @@ def atspm_row(hires: dict[str, Any]) -> dict[str, Any]:
     of the same: arrivals on green over every phase's advance actuations (truth: every
     vehicle's undelayed stop-line arrival), split failures over every phase's cycles (truth:
     greens that left a vehicle they found queued)."""
-    from signalsight.experiments.atspm_measures import compute, cross_check
+    from signalsight.experiments.evaluate.atspm_measures import compute, cross_check
 
     measured = compute(hires["log"])
     check = cross_check(measured, hires.get("truth") or {})

@@ -1,7 +1,7 @@
 """The bundled detector (the default backend): a small CenterNet in the package, run by ONNX.
 
 The model (``models/yolotiny_centernet.onnx``: YOLOv3-Tiny's first convolutions with their COCO
-weights, trained by :mod:`signalsight.experiments.train_detector` on our renders and on real
+weights, trained by :mod:`signalsight.experiments.train.detector` on our renders and on real
 camera frames, see ``docs/detection.md``) takes a batch of letterboxed ``uint8`` BGR frames
 (``N x 288 x 512 x 3``; the cast and transpose happen inside the graph) and returns, at stride 8,
 

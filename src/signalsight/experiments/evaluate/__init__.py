@@ -1,0 +1,2 @@
+"""Evaluations: detection, counting, the approach view, ATSPM measures and detector speed, each
+measured against ground truth or a stated reference."""
