@@ -89,7 +89,7 @@ def test_a_disk_that_fills_while_writing_is_one_line(monkeypatch, capsys, tmp_pa
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "out/results.json"))
 
     monkeypatch.setattr(rp, "write_outputs", full)
-    from .experiments.test_reproduce import fake_result
+    from ..experiments.paper.test_reproduce import fake_result
 
     def reproduce(*, base, cache=None, **kwargs):
         from signalsight.sim.scenario import RingScenario

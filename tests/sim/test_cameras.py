@@ -99,7 +99,7 @@ def four_arm(tmp_path_factory):
 def test_a_camera_per_approach_sees_both_lanes_with_separate_sectors(four_arm):
     from signalsight.sim.junction import read_junction
     from signalsight.vision.count import polygon_area_px2, sectors_for_lane
-    from signalsight.vision.count.polygons import _overlap_px2
+    from signalsight.vision.count.polygons import overlap_px2 as _overlap_px2
 
     j = read_junction(four_arm.net_file)
     rig = build_camera_rig(four_arm.net_file, lanes=j.lanes)
