@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from signalsight.experiments.parsing import parse_settings
+from signalsight.cli.parsing import parse_settings
 from signalsight.vision.detect import create_detector, load_dataset
 
 ROOT = Path(__file__).resolve().parents[1] / "data" / "real-cameras"

@@ -75,9 +75,9 @@ def atspm_command(
     Examples: signalsight simulate --group 80/20 --controller actuated --sensor truth
     --hires-log run.csv; signalsight atspm run.csv --out atspm/ --json
     """
+    from signalsight.cli.parsing import parse_ints
     from signalsight.experiments.evaluate.atspm_figures import write_outputs
     from signalsight.experiments.evaluate.atspm_measures import AtspmOptions, compute
-    from signalsight.experiments.parsing import parse_ints
     from signalsight.provenance import provenance
 
     drawn = None if phases is None else parse_ints(phases, "--phases")

@@ -47,10 +47,15 @@ def bench_detect_command(
 
     Example: taskset -c 0 signalsight bench detect --backends darknet,bgsub --frames 100 --json
     """
+    from signalsight.cli.parsing import split_names
     from signalsight.experiments.evaluate.bench_detect import bench_detect_from_options
 
     result = bench_detect_from_options(
-        backends, frames=frames, batch=batch, onnx_size=onnx_size, log=err.print
+        split_names(backends, BENCH_BACKENDS, "--backends"),
+        frames=frames,
+        batch=batch,
+        onnx_size=onnx_size,
+        log=err.print,
     )
     if as_json:
         print_json(result)

@@ -49,6 +49,7 @@ def calibrate_command(
 
     The SUMO result is stored in the calibration cache, where ``--qmax calibrated`` finds it.
     """
+    from signalsight.cli.parsing import parse_amounts
     from signalsight.experiments.paper.calibrate import calibrate_from_options
 
     columns = (
@@ -62,7 +63,7 @@ def calibrate_command(
             csv_file,
             out,
             seed=seed,
-            amounts=amounts,
+            amounts=None if amounts is None else parse_amounts(amounts),
             duration=duration,
             progress=lambda done, total: bars.update(completed=done, total=total),
         )

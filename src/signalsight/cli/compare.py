@@ -134,11 +134,19 @@ def compare_command(
     signalsight compare --scenarios resco.toml --controllers fixed,max-pressure,lookahead
     --rules resco --metric resco-delay --tune-seeds 0 --seeds 10 --out resco/
     """
+    from signalsight.cli.parsing import parse_named_pairs, parse_pairs, parse_words
     from signalsight.experiments.compare.options import CompareOptions, compare_from_options
     from signalsight.experiments.compare.report import atspm_rich_table, rich_table
     from signalsight.provenance import provenance
 
-    options = picked(CompareOptions, locals())
+    parsed = {
+        "controllers": parse_words(controllers),
+        "vision_option": parse_pairs(vision_option, "--vision-option"),
+        "controller_option": parse_named_pairs(
+            controller_option, "--controller-option", " with NAME one of --controllers"
+        ),
+    }
+    options = picked(CompareOptions, {**locals(), **parsed})
     with RunProgress("compare", quiet=quiet) as shown:
 
         def progress(label: str, done: int, total: int, task: Any) -> None:

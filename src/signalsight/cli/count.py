@@ -68,7 +68,10 @@ def count_command(
     Example: signalsight count clip.mp4 --backend bgsub --lane "north=300,100 340,100 460,285
     360,288;360,288 460,285 540,360 400,360" --out counts/
     """
+    from signalsight.cli.parsing import parse_pairs
     from signalsight.experiments.evaluate.counting import count_from_options
+
+    pairs = parse_pairs(detector_option, "--detector-option")
 
     with Bars(transient=as_json) as bars:  # from the first frame on: bad input, one line
         summary = count_from_options(
@@ -83,7 +86,7 @@ def count_command(
             out=out,
             no_video=no_video,
             max_frames=max_frames,
-            detector_options=detector_option,
+            detector_options=pairs,
             calibration=calibration,
             on_frame=lambda done, total: bars.update(
                 description="counting", completed=done, total=total

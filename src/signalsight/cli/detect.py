@@ -52,13 +52,16 @@ def detect_command(
 
     Example: signalsight detect street.jpg --conf 0.4 --out annotated/ --json
     """
+    from signalsight.cli.parsing import parse_pairs
     from signalsight.experiments.commands.detect_source import detect_source
+
+    pairs = parse_pairs(detector_option, "--detector-option")
 
     with Bars() as bars:  # videos only, from the first frame on
         rows, n_frames, written = detect_source(
             source,
             backend,
-            detector_option,
+            pairs,
             conf,
             out=out,
             max_frames=max_frames,

@@ -100,12 +100,21 @@ def evaluate_detect_command(
     Examples: signalsight evaluate detect --backend bgsub --seeds 0-1 --frames 60 --json;
     signalsight evaluate detect --dataset data/real-cameras --backend bundled
     """
+    from signalsight.cli.parsing import parse_seeds, parse_settings, split_names
     from signalsight.experiments.evaluate.detection import (
         DetectEvalOptions,
         evaluate_detect_from_options,
     )
 
-    options = picked(DetectEvalOptions, locals())
+    rendered = dataset is None  # with --dataset, the conditions and seeds do not apply
+    parsed = {
+        "conditions": split_names(conditions, EVAL_CONDITION_CHOICES, "--conditions")
+        if rendered else EVAL_CONDITIONS,
+        "seeds": parse_seeds(seeds) if rendered else (0,),
+        "settings": parse_settings(settings or []),
+        "scenes": None if scenes is None else split_names(scenes, None, "--scenes"),
+    }  # fmt: skip
+    options = picked(DetectEvalOptions, {**locals(), **parsed})
     unit = "images" if dataset is not None else "frames"
     with RunProgress(f"evaluate detect {backend}", quiet=quiet, min_interval_s=10) as shown:
 
@@ -234,15 +243,16 @@ def evaluate_approach_command(
     """
     import sys
 
+    from signalsight.cli.parsing import parse_seeds, parse_words
     from signalsight.cli.reproduce import JobsShown
     from signalsight.experiments.evaluate.approach import approach_from_options
     from signalsight.provenance import provenance
 
     with RunProgress("evaluate approach", quiet=quiet) as shown:
         run = approach_from_options(
-            groups,
-            conditions,
-            seeds,
+            parse_words(groups),
+            parse_words(conditions),
+            parse_seeds(seeds),
             duration=duration,
             controller=controller,
             miss_rate=miss_rate,
@@ -322,8 +332,20 @@ def evaluate_count_command(
 
     Example: signalsight evaluate count --fps 5 --conditions day,night,rain --json
     """
+    from signalsight.cli.parsing import parse_floats, parse_ints, parse_words
+    from signalsight.experiments.evaluate.count_scoring import CountingConfig
     from signalsight.experiments.evaluate.counting import evaluate_count_from_options
 
+    config = CountingConfig(
+        fps=parse_floats(fps, "--fps"),
+        conditions=parse_words(conditions),
+        detectors=parse_words(detector),
+        trackers=parse_words(tracker),
+        counters=parse_words(counters),
+        seeds=parse_ints(seeds, "--seeds"),
+        duration_s=duration,
+        warmup_s=warmup,
+    )
     with RunProgress("evaluate count", quiet=quiet, min_interval_s=10) as shown:
         shown.start("percent", total=100)
         last = [0]
@@ -333,18 +355,7 @@ def evaluate_count_command(
             weight, last[0] = percent - last[0], percent
             shown.finished("percent", what, done=percent, weight=float(weight))
 
-        report = evaluate_count_from_options(
-            fps=fps,
-            conditions=conditions,
-            detector=detector,
-            tracker=tracker,
-            counters=counters,
-            duration=duration,
-            seeds=seeds,
-            warmup=warmup,
-            out=out,
-            progress=progress,
-        )
+        report = evaluate_count_from_options(config, out=out, progress=progress)
         progress("evaluated", 1.0)
     if as_json:
         print_json(report.to_dict())

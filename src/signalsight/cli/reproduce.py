@@ -101,9 +101,14 @@ def reproduce(
 
     Example: signalsight reproduce --out results/
     """
+    from signalsight.cli.parsing import parse_pairs, parse_words
     from signalsight.experiments.paper.reproduce_run import ReproduceOptions, reproduce_from_options
 
-    options = picked(ReproduceOptions, locals())
+    parsed = {
+        "detector_option": parse_pairs(detector_option, "--detector-option"),
+        "controllers": parse_words(controllers),
+    }
+    options = picked(ReproduceOptions, {**locals(), **parsed})
     with RunProgress("reproduce", quiet=quiet) as shown:
         run = reproduce_from_options(options, progress=JobsShown(shown))
     for path in run.written:

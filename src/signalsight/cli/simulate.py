@@ -179,10 +179,16 @@ only after the red clearance (>= 2 s); every stage's green starts within the max
 SUMO may switch to is judged before it reaches the lights. guard_violations counts every \
 refusal and fault, service_overrides each next stage the guard replaced to keep that bound.
     """
+    from signalsight.cli.parsing import parse_greens, parse_pairs
     from signalsight.experiments.commands.simulate import SimulateOptions, simulate_from_options
     from signalsight.provenance import provenance
 
-    options = picked(SimulateOptions, locals())
+    parsed = {
+        "greens": parse_greens(greens),
+        "controller_option": parse_pairs(controller_option, "--controller-option"),
+        "detector_option": parse_pairs(detector_option, "--detector-option"),
+    }
+    options = picked(SimulateOptions, {**locals(), **parsed})
     with spinner() as say:
         run = simulate_from_options(options, on_start=say)
     for path in run.written:

@@ -1,13 +1,13 @@
-"""A detector from command-line words: a backend name, ``--detector-option KEY=VALUE`` pairs and
+"""A detector from a backend name, its ``--detector-option`` pairs (parsed by the CLI) and
 ``--conf``, checked, into :func:`signalsight.vision.detect.create_detector` (what ``detect`` and
-``count`` share)."""
+``count`` share), and the vision sensor's config from the same."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable
 from typing import Any
 
-__all__ = ["build_detector", "detector_options"]
+__all__ = ["Pairs", "build_detector", "detector_options", "vision_config"]
 
 _THRESHOLD_KEY = {
     "bundled": "score_threshold",
@@ -21,15 +21,16 @@ _NEEDS = {
 }  # fmt: skip
 
 
-def detector_options(
-    backend: str, options: Sequence[str] | None = None, conf: float | None = None
-) -> dict[str, Any]:
-    """The keyword options for ``create_detector(backend, ...)``: ``options`` (``KEY=VALUE``
-    strings, values read as JSON where they parse) and ``conf`` as the backend's threshold.
-    Raises ``ValueError`` on bad syntax, a missing weights/model option or a bad ``conf``."""
-    from signalsight.experiments.parsing import parse_pairs
+Pairs = Iterable[tuple[str, Any]]
 
-    opts: dict[str, Any] = dict(parse_pairs(list(options or ()), "--detector-option"))
+
+def detector_options(
+    backend: str, options: Pairs | None = None, conf: float | None = None
+) -> dict[str, Any]:
+    """The keyword options for ``create_detector(backend, ...)``: ``options`` (``(key, value)``
+    pairs) and ``conf`` as the backend's threshold. Raises ``ValueError`` on a missing
+    weights/model option or a bad ``conf``."""
+    opts: dict[str, Any] = dict(options or ())
     if backend in _NEEDS and _NEEDS[backend][0] not in opts:
         raise ValueError(f"--backend {backend} needs --detector-option {_NEEDS[backend][1]}")
     if conf is not None:
@@ -47,7 +48,7 @@ def detector_options(
 
 def build_detector(
     backend: str,
-    options: Sequence[str] | None = None,
+    options: Pairs | None = None,
     conf: float | None = None,
     *,
     fps_hz: float | None = None,
@@ -63,3 +64,28 @@ def build_detector(
         return create_detector(backend, **opts)
     except TypeError as exc:  # an option the backend's config does not have
         raise ValueError(f"--detector-option: {exc}") from None
+
+
+def vision_config(
+    backend: str,
+    options: Pairs | None,
+    condition: str,
+    tracker: str = "bytetrack",
+    **more: Any,
+) -> Any:
+    """The vision sensor's :class:`~signalsight.vision.sensor.VisionConfig` from ``--backend``,
+    its ``--detector-option`` pairs, ``--condition`` and ``more`` fields (``miss_rate``, ...)."""
+    from dataclasses import replace
+
+    from signalsight.vision.render import CONDITION_NAMES
+    from signalsight.vision.sensor import VisionConfig
+
+    if condition not in CONDITION_NAMES:
+        raise ValueError(
+            f"--condition must be one of {', '.join(CONDITION_NAMES)}, got {condition!r}"
+        )
+    config = VisionConfig(
+        backend=backend, backend_options=tuple(options or ()), condition=condition,
+        tracker=tracker,
+    )  # fmt: skip
+    return replace(config, **more) if more else config

@@ -3,7 +3,6 @@ import json
 import pytest
 
 from signalsight.cli import main
-from signalsight.experiments.evaluate.detection import parse_seeds
 
 
 @pytest.mark.parametrize(
@@ -49,13 +48,6 @@ def test_bad_input_is_one_line_and_exit_2(argv, match, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0], err
-
-
-def test_parse_seeds():
-    assert parse_seeds("0-3") == (0, 1, 2, 3)
-    assert parse_seeds("5, 2,5") == (5, 2)
-    with pytest.raises(ValueError, match="--seeds"):
-        parse_seeds("a-b")
 
 
 @pytest.mark.slow

@@ -10,13 +10,13 @@ and writes the annotated PNG/JPG or mp4.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from signalsight.experiments.detectors import build_detector, detector_options
+from signalsight.experiments.detectors import Pairs, build_detector, detector_options
 
 __all__ = ["IMAGE_SUFFIXES", "VIDEO_SUFFIXES", "annotate", "detect_source"]
 
@@ -79,7 +79,7 @@ def _read_image(path: Path) -> np.ndarray | None:
 def detect_source(
     source: Path,
     backend: str,
-    options: Sequence[str] | None = None,
+    options: Pairs | None = None,
     conf: float | None = None,
     *,
     out: Path | None = None,

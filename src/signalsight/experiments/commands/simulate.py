@@ -197,7 +197,7 @@ def _with_tls_check(result: RunResult, row: dict[str, Any]) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class SimulateOptions:
-    """The ``simulate`` options, as given on the command line."""
+    """The ``simulate`` options (the command line's, parsed)."""
 
     left: int | None = None
     right: int | None = None
@@ -211,8 +211,8 @@ class SimulateOptions:
     end: float | None = None
     warmup: float = 0.0
     controller: str = "smart"
-    controller_option: Sequence[str] | None = None
-    greens: str | None = None
+    controller_option: tuple[tuple[str, Any], ...] = ()
+    greens: tuple[float, ...] | None = None
     qmax: str | None = None
     duration: float | None = None
     seed: int = 0
@@ -223,7 +223,7 @@ class SimulateOptions:
     event_log: Path | None = None
     sensor: str = "vision"
     backend: str = "bundled"
-    detector_option: Sequence[str] | None = None
+    detector_option: tuple[tuple[str, Any], ...] = ()
     condition: str = "day"
     miss_rate: float = 0.0
     latency: float = 0.0
@@ -254,8 +254,8 @@ def simulate_from_options(
     Raises:
         ValueError: a bad option or scenario (the message names it).
     """
+    from signalsight.experiments.detectors import vision_config
     from signalsight.experiments.paper.qmax import resolve_qmax
-    from signalsight.experiments.parsing import parse_greens, parse_pairs, vision_config
 
     choice = scenario_from_options(
         group=o.group,
@@ -273,7 +273,7 @@ def simulate_from_options(
     )
     if not choice.is_ring and o.drivers != "paper":
         raise ValueError("--drivers applies to the rings only; a net's drivers are its vTypes")
-    fixed = parse_greens(o.greens) or (choice.group.fixed_greens_s if choice.group else None)
+    fixed = o.greens or (choice.group.fixed_greens_s if choice.group else None)
     if o.qmax is None and not choice.is_ring:
         qmax_veh_h, source = DEFAULT_NET_QMAX_VEH_H, "default (1800 veh/h per lane)"
     else:
@@ -293,7 +293,7 @@ def simulate_from_options(
         vision=replace(vision, miss_rate=o.miss_rate, latency_s=o.latency),
         video_dir=None if o.video is None else str(o.video),
         drivers=o.drivers,
-        controller_options=parse_pairs(o.controller_option, "--controller-option"),
+        controller_options=tuple(o.controller_option),
         min_amber_s=o.min_amber,
         min_all_red_s=o.min_all_red,
         check_tls=o.check_tls_states or o.tls_states is not None,

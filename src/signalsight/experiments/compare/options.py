@@ -4,21 +4,27 @@ outputs written."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 from signalsight.experiments.compare.core import Comparison, Progress
 
-__all__ = ["CompareOptions", "compare_from_options"]
+__all__ = ["DEFAULT_CONTROLLERS", "CompareOptions", "compare_from_options"]
+
+DEFAULT_CONTROLLERS = (
+    "fixed", "best-fixed", "actuated", "delay-based", "max-pressure", "smart", "sotl", "lookahead",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
 class CompareOptions:
-    """The ``compare`` options, as given on the command line."""
+    """The ``compare`` options (the command line's, parsed; the scenarios are
+    :func:`~signalsight.experiments.compare.scenarios.parse_scenarios` names)."""
 
     scenarios: str = "paper"
-    controllers: str = "fixed,best-fixed,actuated,delay-based,max-pressure,smart,sotl,lookahead"
+    controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
     seeds: int = 10
     tune_seeds: int = 2
     sensor: str = "truth"
@@ -28,8 +34,8 @@ class CompareOptions:
     workers: int = 0
     address: str | None = None
     out: Path | None = None
-    vision_option: list[str] | None = None
-    controller_option: list[str] | None = None
+    vision_option: tuple[tuple[str, Any], ...] = ()
+    controller_option: tuple[tuple[str, str, Any], ...] = ()  # (controller, key, value)
     hires_log: Path | None = None
     atspm: bool | None = None  # None: when the atspm package is installed
     rules: str = "paper"
@@ -49,17 +55,16 @@ def compare_from_options(
     from signalsight.experiments.compare.report import write_outputs
     from signalsight.experiments.compare.scenarios import parse_scenarios
     from signalsight.experiments.compare.tasks import Store
-    from signalsight.experiments.parsing import parse_pairs
     from signalsight.sim.controllers import get_controller
     from signalsight.vision.sensor import VisionConfig
 
-    names = [c.strip() for c in o.controllers.split(",") if c.strip()]
-    if o.sensor == "vision" and o.controllers == CompareOptions.controllers:
+    names = list(o.controllers)
+    if o.sensor == "vision" and o.controllers == DEFAULT_CONTROLLERS:
         # the default list under the cameras: without the logics that read SUMO's own detectors
         names = [
             n for n in names if get_controller(n if n != "best-fixed" else "fixed").camera_input
         ]
-    vision = parse_pairs(o.vision_option, "--vision-option")
+    vision = tuple(o.vision_option)
     known = {f.name for f in fields(VisionConfig)}
     for key, _ in vision:
         if key not in known:
@@ -69,14 +74,13 @@ def compare_from_options(
             )
     replace(VisionConfig(), **dict(vision))  # a bad value fails here, in one line
     fixed_options: dict[str, tuple[tuple[str, Any], ...]] = {}
-    for item in o.controller_option or ():
-        name, sep, pair = item.partition(":")
-        if not sep or name not in names:
+    for name, key, value in o.controller_option:
+        if name not in names:
+            given = f"{name}:{key}={value if isinstance(value, str) else json.dumps(value)}"
             raise ValueError(
                 f"--controller-option expects NAME:KEY=VALUE with NAME one of --controllers, "
-                f"got {item!r}"
+                f"got {given!r}"
             )
-        ((key, value),) = parse_pairs([pair], "--controller-option")
         get_controller(name).check_options({key: value})
         fixed_options[name] = (*fixed_options.get(name, ()), (key, value))
     specs = parse_scenarios(o.scenarios)

@@ -108,9 +108,9 @@ class ApproachRun:
 
 
 def approach_from_options(
-    groups: str,
-    conditions: str,
-    seeds: str,
+    groups: Sequence[str],
+    conditions: Sequence[str],
+    seeds: Sequence[int],
     *,
     duration: float = 300.0,
     controller: str = "lookahead",
@@ -120,20 +120,19 @@ def approach_from_options(
     jobs: int = 0,
     progress: Progress | None = None,
 ) -> ApproachRun:
-    """The ``evaluate approach`` options (comma lists, a seed list) checked and run; the runs
+    """The ``evaluate approach`` options (groups, conditions, seeds) checked and run; the runs
     reported to ``progress`` (see :func:`~signalsight.experiments.paper.reproduce.run_jobs`).
 
     Raises:
         ValueError: an unknown group or condition, a controller that reads no approach view.
     """
-    from signalsight.experiments.parsing import parse_seeds, parse_words
     from signalsight.sim.controllers import get_controller
     from signalsight.vision.render import CONDITION_NAMES
 
-    names = list(parse_words(groups))
+    names = list(groups)
     for name in names:
         find_group(name)
-    conds = list(parse_words(conditions))
+    conds = list(conditions)
     for c in conds:
         if c not in CONDITION_NAMES:
             raise ValueError(
@@ -145,7 +144,7 @@ def approach_from_options(
             "e.g. lookahead, sotl, max-pressure"
         )
     vision = VisionConfig(miss_rate=miss_rate, latency_s=latency, geometry=geometry)
-    seed_list = parse_seeds(seeds)
+    seed_list = tuple(seeds)
     rows = evaluate_approach(
         names,
         conds,

@@ -160,7 +160,7 @@ def bench_backends(
 
 
 def bench_detect_from_options(
-    backends: str,
+    backends: Sequence[str],
     *,
     frames: int = 200,
     batch: int = 4,
@@ -173,10 +173,12 @@ def bench_detect_from_options(
     Raises:
         ValueError: an unknown backend, ``frames`` or ``batch`` < 1, a bad ONNX input size.
     """
-    from signalsight.experiments.parsing import split_names
+    from signalsight.experiments.names import check_names
     from signalsight.provenance import provenance
 
-    names = split_names(backends, BENCH_BACKENDS, "--backends")
+    names = check_names(backends, BENCH_BACKENDS, "--backends")
+    if not names:
+        raise ValueError("--backends expects at least one backend, got none")
     if frames < 1:
         raise ValueError(f"--frames must be >= 1, got {frames}")
     if batch < 1:

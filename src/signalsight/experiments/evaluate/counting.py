@@ -11,12 +11,12 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from signalsight.vision.count import LaneSectors, lane_sectors_from_mapping, parse_lane_spec
 
 if TYPE_CHECKING:
-    from signalsight.experiments.evaluate.count_scoring import CountingReport
+    from signalsight.experiments.evaluate.count_scoring import CountingConfig, CountingReport
     from signalsight.vision.io import CountSummary
 
 __all__ = ["count_from_options", "evaluate_count_from_options", "load_lanes"]
@@ -65,12 +65,12 @@ def count_from_options(
     no_video: bool = False,
     max_frames: int | None = None,
     on_frame: Callable[[int, int | None], None] | None = None,
-    detector_options: Sequence[str] | None = None,
+    detector_options: Sequence[tuple[str, Any]] | None = None,
     calibration: Path | None = None,
 ) -> CountSummary:
     """Count the lanes given as ``--lane`` specs and a ``--lanes`` file in a video or stream;
     returns :class:`~signalsight.vision.io.video.CountSummary` (files written into ``out``).
-    ``detector_options``: ``KEY=VALUE`` fields of the backend's config (a model file, a
+    ``detector_options``: ``(key, value)`` fields of the backend's config (a model file, a
     threshold). ``calibration``: a ``camera.toml`` (``signalsight camera calibrate``) whose lanes
     are counted too, with the sectors and road-plane homography it gives them.
 
@@ -120,39 +120,18 @@ def count_from_options(
 
 
 def evaluate_count_from_options(
+    config: CountingConfig,
     *,
-    fps: str,
-    conditions: str,
-    detector: str,
-    tracker: str,
-    counters: str,
-    duration: float,
-    seeds: str,
-    warmup: float,
     out: Path | None = None,
     progress: Callable[[str, float], None] | None = None,
 ) -> CountingReport:
-    """The ``evaluate count`` options (comma lists) as a
-    :class:`~signalsight.experiments.evaluate.count_scoring.CountingConfig`, evaluated; the
-    report's JSON
-    also written to ``out``. ``progress(what, fraction)`` from ``("simulating", 0)`` on.
+    """``evaluate count``: the runs of ``config`` evaluated, the report's JSON also written to
+    ``out``. ``progress(what, fraction)`` from ``("simulating", 0)`` on.
 
     Returns the :class:`~signalsight.experiments.evaluate.count_scoring.CountingReport`.
     """
     from signalsight.experiments.evaluate.count import evaluate_counting
-    from signalsight.experiments.evaluate.count_scoring import CountingConfig
-    from signalsight.experiments.parsing import parse_floats, parse_ints, parse_words
 
-    config = CountingConfig(
-        fps=parse_floats(fps, "--fps"),
-        conditions=parse_words(conditions),
-        detectors=parse_words(detector),
-        trackers=parse_words(tracker),
-        counters=parse_words(counters),
-        seeds=parse_ints(seeds, "--seeds"),
-        duration_s=duration,
-        warmup_s=warmup,
-    )
     if progress is not None:
         progress("simulating", 0.0)
     report = evaluate_counting(config, progress=progress)

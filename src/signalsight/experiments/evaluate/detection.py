@@ -19,14 +19,14 @@ import functools
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, is_dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from signalsight.experiments.parsing import parse_seeds, parse_settings, split_names
+from signalsight.experiments.names import check_names
 
 __all__ = [
     "CAMERAS",
@@ -36,8 +36,6 @@ __all__ = [
     "config_dict",
     "evaluate_backend",
     "evaluate_detect_from_options",
-    "parse_seeds",
-    "parse_settings",
 ]
 
 EVAL_CONDITIONS = ("day", "dusk", "night", "rain")  # the default
@@ -254,11 +252,11 @@ def evaluate_backend(
 
 @dataclass(frozen=True)
 class DetectEvalOptions:
-    """The ``evaluate detect`` options, as given on the command line."""
+    """The ``evaluate detect`` options (the command line's, parsed)."""
 
     backend: str = "bundled"
-    conditions: str = ",".join(EVAL_CONDITIONS)
-    seeds: str = "0-1"
+    conditions: tuple[str, ...] = EVAL_CONDITIONS
+    seeds: tuple[int, ...] = (0, 1)
     frames: int = 60
     iou: float = 0.5
     min_height_px: float | None = None
@@ -268,9 +266,9 @@ class DetectEvalOptions:
     model: Path | None = None
     names: Path | None = None
     conf: float | None = None
-    settings: Sequence[str] | None = None
+    settings: Mapping[str, Any] | None = None
     dataset: Path | None = None
-    scenes: str | None = None
+    scenes: tuple[str, ...] | None = None
 
 
 def evaluate_detect_from_options(
@@ -290,8 +288,12 @@ def evaluate_detect_from_options(
         return _evaluate_on_dataset(o, progress)
     if o.scenes is not None:
         raise ValueError("--scenes needs --dataset DIR (the scenes of a labelled dataset)")
-    conds = split_names(o.conditions, EVAL_CONDITION_CHOICES, "--conditions")
-    seed_list = parse_seeds(o.seeds)
+    conds = check_names(o.conditions, EVAL_CONDITION_CHOICES, "--conditions")
+    if not conds:
+        raise ValueError("--conditions expects at least one condition, got none")
+    seed_list = tuple(o.seeds)
+    if not seed_list:
+        raise ValueError("--seeds expects at least one seed, got none")
     for seed in seed_list:
         check_split(seed, "eval")
     if o.frames < 1:
@@ -302,7 +304,7 @@ def evaluate_detect_from_options(
     if low is not None and not (math.isfinite(low) and low >= 1):
         raise ValueError(f"--min-height-px must be >= 1, got {low}")
     options = _backend_options(o.backend, o.cfg, o.weights, o.model, o.names, o.conf)
-    options.update(parse_settings(o.settings or []))
+    options.update(o.settings or {})
     try:
         create_detector(o.backend, **options)
     except TypeError as exc:  # an unknown config field
@@ -368,9 +370,9 @@ def _evaluate_on_dataset(
         raise ValueError(f"--min-height-px must be >= 1, got {low}")
     dataset = load_dataset(o.dataset)
     if o.scenes is not None:
-        dataset = dataset.select(tuple(split_names(o.scenes, dataset.scene_names, "--scenes")))
+        dataset = dataset.select(check_names(o.scenes, dataset.scene_names, "--scenes"))
     options = _backend_options(o.backend, o.cfg, o.weights, o.model, o.names, o.conf)
-    options.update(parse_settings(o.settings or []))
+    options.update(o.settings or {})
     check_not_trained_on(o.backend, options, dataset.scene_names)
     try:
         create_detector(o.backend, **options)

@@ -112,7 +112,7 @@ def calibrate_from_options(
     out: Path,
     *,
     seed: int = 0,
-    amounts: str | None = None,
+    amounts: tuple[int, ...] | None = None,
     duration: float | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Calibration:
@@ -124,8 +124,6 @@ def calibrate_from_options(
         ValueError: sweep options with a CSV, bad amounts, a bad file or an impossible fit.
         RuntimeError: SUMO or libsumo is missing, or the sweep fails.
     """
-    from signalsight.experiments.parsing import parse_amounts
-
     if csv_file is not None:
         if amounts is not None or duration is not None:
             raise ValueError("--amounts and --duration set the SUMO sweep, got them with --csv")
@@ -136,7 +134,7 @@ def calibrate_from_options(
 
     options: dict[str, Any] = {}
     if amounts is not None:
-        options["amounts"] = parse_amounts(amounts)
+        options["amounts"] = amounts
     if duration is not None:
         options["duration_s"] = duration
     settings = SweepSettings(**options)

@@ -30,7 +30,7 @@ SENSOR_CHOICES = ("both", "truth", "vision")
 
 @dataclass(frozen=True)
 class ReproduceOptions:
-    """The ``reproduce`` options, as given on the command line."""
+    """The ``reproduce`` options (the command line's, parsed)."""
 
     out: Path | None = None
     qmax: str = "paper"
@@ -41,10 +41,10 @@ class ReproduceOptions:
     jobs: int = 0
     sensor: str = "both"
     backend: str = "bundled"
-    detector_option: list[str] | None = None
+    detector_option: tuple[tuple[str, Any], ...] = ()
     condition: str = "day"
     video: Path | None = None
-    controllers: str = ""
+    controllers: tuple[str, ...] = ()
     drivers: str = "paper"
     ours: str = "lookahead"
 
@@ -67,9 +67,9 @@ def reproduce_from_options(o: ReproduceOptions, progress: Progress | None = None
     Raises:
         ValueError: a bad option (the message names it).
     """
+    from signalsight.experiments.detectors import vision_config
     from signalsight.experiments.paper.qmax import resolve_qmax
     from signalsight.experiments.paper.reproduce import reproduce, write_outputs, write_timelines
-    from signalsight.experiments.parsing import vision_config
     from signalsight.sim.controllers import get_controller
     from signalsight.sim.runner import RunConfig
 
@@ -82,7 +82,7 @@ def reproduce_from_options(o: ReproduceOptions, progress: Progress | None = None
     if o.sensor not in SENSOR_CHOICES:
         raise ValueError(f"--sensor must be 'both', 'truth' or 'vision', got {o.sensor!r}")
     qmax = resolve_qmax(o.qmax)
-    extra = tuple(c.strip() for c in o.controllers.split(",") if c.strip())
+    extra = tuple(o.controllers)
     for name in extra:
         get_controller(name)
     ours = None if o.ours == "none" else get_controller(o.ours).name

@@ -1,7 +1,8 @@
 """Command-line text turned into values: ``KEY=VALUE`` pairs, seed lists, comma lists, greens.
 
-Each parser raises ``ValueError`` naming the option, so that a bad value is one line on stderr
-(``signalsight.cli.main``) and never a traceback.
+The command bodies parse here and hand typed values (tuples, dicts) to the library, which never
+sees command-line text. Each parser raises ``ValueError`` naming the option, so that a bad value
+is one line on stderr (``signalsight.cli.main``) and never a traceback.
 """
 
 from __future__ import annotations
@@ -16,12 +17,12 @@ __all__ = [
     "parse_floats",
     "parse_greens",
     "parse_ints",
+    "parse_named_pairs",
     "parse_pairs",
     "parse_seeds",
     "parse_settings",
     "parse_words",
     "split_names",
-    "vision_config",
 ]
 
 
@@ -42,6 +43,26 @@ def parse_pairs(items: Sequence[str] | None, flag: str) -> tuple[tuple[str, Any]
             parsed = value.strip()
         pairs.append((key.strip(), parsed))
     return tuple(pairs)
+
+
+def parse_named_pairs(
+    items: Sequence[str] | None, flag: str, hint: str = ""
+) -> tuple[tuple[str, str, Any], ...]:
+    """``NAME:KEY=VALUE`` options as ``(name, key, value)``; values as in :func:`parse_pairs`;
+    ``hint`` follows the expected form in the error (" with NAME one of --controllers").
+
+    >>> parse_named_pairs(["sotl:theta=6"], "--controller-option")
+    (('sotl', 'theta', 6),)
+    """
+    out = []
+    for item in items or ():
+        name, sep, pair = item.partition(":")
+        key, eq, _ = pair.partition("=")
+        if not sep or not name.strip() or not eq or not key.strip().isidentifier():
+            raise ValueError(f"{flag} expects NAME:KEY=VALUE{hint}, got {item!r}")
+        ((key, value),) = parse_pairs([pair], flag)
+        out.append((name.strip(), key, value))
+    return tuple(out)
 
 
 def parse_settings(items: Sequence[str]) -> dict[str, Any]:
@@ -141,15 +162,15 @@ def parse_words(text: str) -> tuple[str, ...]:
     return tuple(x.strip() for x in text.split(",") if x.strip())
 
 
-def split_names(text: str, known: Sequence[str], option: str) -> tuple[str, ...]:
-    """A non-empty comma list of names, each one of ``known``."""
+def split_names(text: str, known: Sequence[str] | None, option: str) -> tuple[str, ...]:
+    """A non-empty comma list of names, each one of ``known`` (``None``: checked later, by the
+    library that knows them)."""
+    from signalsight.experiments.names import check_names
+
     names = parse_words(text)
     if not names:
         raise ValueError(f"{option} expects a comma-separated list, got {text!r}")
-    for n in names:
-        if n not in known:
-            raise ValueError(f"{option}: unknown name {n!r}, expected some of {', '.join(known)}")
-    return names
+    return names if known is None else check_names(names, known, option)
 
 
 def parse_amounts(text: str) -> tuple[int, ...]:
@@ -163,28 +184,3 @@ def parse_amounts(text: str) -> tuple[int, ...]:
     if not amounts:
         raise ValueError(f"--amounts expects at least one vehicle amount, got {text!r}")
     return amounts
-
-
-def vision_config(
-    backend: str,
-    options: Sequence[str] | None,
-    condition: str,
-    tracker: str = "bytetrack",
-    **more: Any,
-) -> Any:
-    """The vision sensor's :class:`~signalsight.vision.sensor.VisionConfig` from ``--backend``,
-    ``--detector-option`` pairs, ``--condition`` and ``more`` fields (``miss_rate``, ...)."""
-    from dataclasses import replace
-
-    from signalsight.vision.render import CONDITION_NAMES
-    from signalsight.vision.sensor import VisionConfig
-
-    if condition not in CONDITION_NAMES:
-        raise ValueError(
-            f"--condition must be one of {', '.join(CONDITION_NAMES)}, got {condition!r}"
-        )
-    pairs = parse_pairs(options, "--detector-option")
-    config = VisionConfig(
-        backend=backend, backend_options=pairs, condition=condition, tracker=tracker
-    )
-    return replace(config, **more) if more else config
