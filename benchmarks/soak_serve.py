@@ -539,6 +539,8 @@ def soak(args: argparse.Namespace) -> int:
         a, b = s_["rss_mb"], s_.get("control_rss_mb")
         s_["total_rss_mb"] = None if a is None or b is None else round(a + b, 2)
     tick = ((last_state.get("control") or {}).get("tick_ms")) or {}
+    # the same ticks less the cameras' share (rendering, detecting, tracking, counting)
+    control_only = ((last_state.get("control") or {}).get("without_cameras_ms")) or {}
     behind = [s["behind_s"] for s in samples if s["behind_s"] is not None]
     holes = stream.holes()
     missed = holes + left  # a gap event's ids are among the holes: not counted twice
@@ -611,6 +613,7 @@ def soak(args: argparse.Namespace) -> int:
         },
         "overran": overran,
         "control_tick_ms": tick,
+        "control_tick_without_cameras_ms": control_only,
         "targets": {
             "speed_within_5pct": None
             if args.speed <= 0 or wall <= 0
@@ -694,11 +697,13 @@ def report(r: dict[str, Any]) -> None:
             f"({_fmt(g['growth_mb'])} MB), {_fmt(g['mb_per_sim_h'], '.2f')} MB per simulated hour"
         )
     t, tg = r["control_tick_ms"], r["targets"]
+    w = r.get("control_tick_without_cameras_ms") or {}
     print(
         f"targets: speed {_fmt(r['sim_per_wall'], '.2f')}x of {c['speed']:g}x "
         f"(within 5 %: {tg['speed_within_5pct']}); control tick p50 {_fmt(t.get('p50_ms'))} ms, "
         f"p99 {_fmt(t.get('p99_ms'))} ms, max {_fmt(t.get('max_ms'))} ms over {t.get('n')} ticks "
-        f"(p99 <= 50 ms: {tg['tick_p99_le_50ms']}); read p99 "
+        f"(p99 <= 50 ms: {tg['tick_p99_le_50ms']}); without the cameras p50 "
+        f"{_fmt(w.get('p50_ms'))} ms, p99 {_fmt(w.get('p99_ms'))} ms; read p99 "
         f"{_fmt(r['load'].get('overall', {}).get('p99_ms'))} ms (<= 50 ms: "
         f"{tg['read_p99_le_50ms']})"
     )

@@ -99,6 +99,11 @@ def test_video_cameras_count_and_the_dry_run_head_records(videos, tmp_path):
         e.advance(round(SECONDS / e.step_s))
         s = e.snapshot
         assert s["mode"] == "cameras"
+        # every tick timed, whole and without the cameras' share (detect, track, count)
+        assert e.tick_times.n == e.control_times.n == round(SECONDS / e.step_s)
+        assert e.site.camera_s() > 0
+        assert e.control_times.percentile(50) <= e.tick_times.percentile(50)
+        assert e.control_times.max_ms <= e.tick_times.max_ms
         lanes_by_camera = {c.name: c.lane_ids[0] for c in e.config.cameras}
         true = _true_crossings(videos)
         counted = s["counts_since_start"]

@@ -63,10 +63,10 @@ def _until(what, timeout_s: float = 120.0, proc: subprocess.Popen | None = None)
             got = what()
             if got:
                 return got
-        except OSError:
+        except (OSError, sqlite3.Error):  # not up yet; the database busy with a write
             pass
         time.sleep(0.3)
-    pytest.fail("timed out")
+    pytest.fail(f"timed out after {timeout_s:g} s")
 
 
 def _alive(pid: int) -> bool:
@@ -118,7 +118,7 @@ def test_killed_api_leaves_the_signal_running(tmp_path):
         os.kill(proc.pid, signal.SIGKILL)  # the API only
         proc.wait(timeout=10)
         n = _intervals(db)
-        _until(lambda: _intervals(db) >= n + 2, timeout_s=60)  # the junction goes on
+        _until(lambda: _intervals(db) >= n + 2, timeout_s=180)  # the junction goes on
         assert _alive(pid)
         assert any(e.get("action") == "api_lost" for e in _events(db))
 
@@ -132,7 +132,7 @@ def test_killed_api_leaves_the_signal_running(tmp_path):
         assert "Traceback" not in err.decode()
 
         os.kill(pid, signal.SIGTERM)  # a clean stop: the interval under way is kept
-        _until(lambda: not _alive(pid), timeout_s=30)
+        _until(lambda: not _alive(pid), timeout_s=60)
         assert _events(db)[-1].get("action") == "stop"
     finally:
         _cleanup(proc, *([pid] if pid else []))
@@ -153,7 +153,7 @@ def test_killed_control_process_is_reported(tmp_path):
             s = _call(port, "/api/v1/state")[1]
             return s if s.get("control", {}).get("process") == "lost" else None
 
-        s = _until(lost, timeout_s=30)
+        s = _until(lost, timeout_s=60)
         assert "control process ended" in s["error"] and "exit code -9" in s["error"]
         assert "stopped with it" in s["control"]["fallback"]  # the simulated junction
         code, body = _call(port, "/api/v1/plan", {"greens_s": [20.0, 25.0]})

@@ -155,7 +155,9 @@ class LiveJunction:
         self._lane_speed_ms: dict[str, float] = {}
         self._hires_lock = threading.Lock()  # a read never sees events both stored and pending
         self.tick_times = TickTimes()  # each tick of the loop, its lock wait included
+        self.control_times = TickTimes()  # the same without the cameras' share (site.camera_s)
         self._tick_summary: dict[str, Any] = self.tick_times.summary()
+        self._control_summary: dict[str, Any] = self.control_times.summary()
         self._tick_summary_at = -math.inf
         # called with each new snapshot and SPaT (the control process sends them to the API)
         self.on_publish: Callable[[dict[str, Any], dict[str, Any]], None] | None = None
@@ -193,8 +195,16 @@ class LiveJunction:
         for _ in range(ticks):
             if self.finished:
                 return
-            with self.lock:
-                self._tick()
+            self._timed_tick()
+
+    def _timed_tick(self) -> None:
+        """One tick under the lock, timed whole and without the cameras' share."""
+        began, cameras = time.perf_counter(), self.site.camera_s()
+        with self.lock:
+            self._tick()
+        took = time.perf_counter() - began
+        self.tick_times.add(took)
+        self.control_times.add(max(took - (self.site.camera_s() - cameras), 0.0))
 
     def _open_hires(self) -> None:
         """The site's hi-res log: the Wiring's where it keeps one, else ours, fed each tick."""
@@ -416,10 +426,7 @@ class LiveJunction:
                         continue
                     if self.behind_s > 30.0:  # far behind: catch up from now, do not burst
                         wall0, t0 = self.clock(), self.t_s
-                began = time.perf_counter()
-                with self.lock:
-                    self._tick()
-                self.tick_times.add(time.perf_counter() - began)
+                self._timed_tick()
         except Exception as exc:  # the service keeps serving what it has
             self.error = f"{type(exc).__name__}: {exc}"
             log.exception("engine stopped")
@@ -448,6 +455,7 @@ class LiveJunction:
         now = self.clock()
         if now - self._tick_summary_at >= 1.0:  # the percentiles once a second, not each tick
             self._tick_summary, self._tick_summary_at = self.tick_times.summary(), now
+            self._control_summary = self.control_times.summary()
         snap = self._build_snapshot()
         self.snapshot = snap
         if changed or force or now - self._last_state_pub >= 1.0:

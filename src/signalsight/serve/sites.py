@@ -121,6 +121,11 @@ class _SiteBase:
         self._overlays: dict[str, Overlay] = {}
         self.controller_name = config.controller
 
+    def camera_s(self) -> float:
+        """Wall seconds the ticks have spent on the cameras so far (rendering, detecting,
+        tracking, counting): what the engine takes from a tick's time to time its control."""
+        return 0.0
+
     def _on_frame(self, frames: CameraFrames, results: Mapping[str, FrameResult]) -> None:
         for name, image in zip(frames.names, frames.images, strict=True):
             self.cameras[name] = LatestFrame(
@@ -281,6 +286,13 @@ class SimulatedSite(_SiteBase):
     def tick(self, k: int, t: float) -> CheckedMeasurements | None:
         return self.wiring.tick(k, t)
 
+    def camera_s(self) -> float:
+        vision = self.wiring.vision
+        if vision is None:
+            return 0.0
+        t = vision.sensor.timings
+        return vision.feed.render_s + t.detect_s + t.track_s + t.count_s
+
     def close(self) -> None:
         if self._sumo is not None:
             self._sumo.close()
@@ -420,6 +432,10 @@ class CameraSite(_SiteBase):
         if isinstance(self.head, NtcipSignalHead):
             supervise(self.head, self.sequencer, t)  # a failure: fault, the fallback
         return measured
+
+    def camera_s(self) -> float:  # the frames are read by the readers' threads, not here
+        t = self.sensor.timings
+        return t.detect_s + t.track_s + t.count_s
 
     def camera_health(self) -> dict[str, dict[str, Any]]:
         out = {}

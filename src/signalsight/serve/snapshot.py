@@ -30,6 +30,7 @@ class LiveView(Protocol):
     _interval: dict[str, int]
     _interval_start: float
     _tick_summary: dict[str, Any]
+    _control_summary: dict[str, Any]
 
 
 def _plan_of(controller: Any) -> tuple[list[float] | None, list[float] | None]:
@@ -139,7 +140,7 @@ def build_snapshot(engine: LiveView) -> dict[str, Any]:
         "counts_since_start": dict(engine._totals),
         "interval": {"start_s": round(engine._interval_start, 3), "counts": dict(engine._interval)},
         "cameras": list(site.camera_names),
-        "control": {"tick_ms": engine._tick_summary},
+        "control": {"tick_ms": engine._tick_summary, "without_cameras_ms": engine._control_summary},
     }
 
 
