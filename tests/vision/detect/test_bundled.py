@@ -13,7 +13,7 @@ from signalsight.vision.detect import (
     create_detector,
     decode_centernet,
     default_model_path,
-    letterbox,
+    fit_to_input,
     match_frame,
 )
 from signalsight.vision.render import is_target
@@ -100,12 +100,12 @@ def test_decode_threshold_clipping_nms_and_limit():
     assert len(_decode(heat * 0, box)) == 0
 
 
-def test_letterbox_pads_right_and_bottom():
+def test_fit_to_input_pads_right_and_bottom():
     img = np.full((180, 320, 3), 7, np.uint8)
-    out, scale = letterbox(img, (192, 320))
+    out, scale = fit_to_input(img, (192, 320))
     assert scale == 1.0 and out.shape == (192, 320, 3)
     assert (out[:180] == 7).all() and (out[180:] == 114).all()
-    same, _ = letterbox(np.zeros((192, 320, 3), np.uint8), (192, 320))
+    same, _ = fit_to_input(np.zeros((192, 320, 3), np.uint8), (192, 320))
     assert same.shape == (192, 320, 3) and not same.any()
 
 

@@ -9,7 +9,7 @@ from signalsight.vision.detect.bundled import (
     BundledDetector,
     decode_centernet,
     default_model_path,
-    letterbox,
+    fit_to_input,
 )
 from signalsight.vision.detect.class_names import COCO_NAMES, load_names, vehicle_class_ids
 from signalsight.vision.detect.darknet import (
@@ -27,6 +27,7 @@ from signalsight.vision.detect.evaluate import (
     box_iou,
     match_frame,
 )
+from signalsight.vision.detect.letterboxing import LetterboxTransform, letterbox
 from signalsight.vision.detect.nms import nms_per_class, nms_vehicles, postprocess
 from signalsight.vision.detect.onnx_yolo import OnnxYoloConfig, OnnxYoloDetector
 from signalsight.vision.detect.yolo_decode import decode_darknet, decode_yolo_tensor, detect_layout
@@ -42,6 +43,7 @@ __all__ = [
     "DetectionDataset",
     "Detector",
     "LabelledImage",
+    "LetterboxTransform",
     "MetricsAccumulator",
     "OnnxYoloConfig",
     "OnnxYoloDetector",
@@ -57,6 +59,7 @@ __all__ = [
     "decode_yolo_tensor",
     "default_model_path",
     "detect_layout",
+    "fit_to_input",
     "letterbox",
     "load_dataset",
     "load_names",

@@ -34,7 +34,7 @@ __all__ = [
     "BundledDetector",
     "decode_centernet",
     "default_model_path",
-    "letterbox",
+    "fit_to_input",
 ]
 
 MODEL_FILE = "yolotiny_centernet.onnx"
@@ -49,14 +49,14 @@ def default_model_path() -> Path:
 DEFAULT_MODEL = "bundled"  # the config's marker for "the shipped file"
 
 
-def letterbox(image: np.ndarray, input_hw: tuple[int, int]) -> tuple[np.ndarray, float]:
+def fit_to_input(image: np.ndarray, input_hw: tuple[int, int]) -> tuple[np.ndarray, float]:
     """Scale ``image`` to fit ``input_hw`` (height, width) keeping its aspect; pad right/bottom.
 
     Returns the ``input_hw`` image (padding grey 114) and the scale (input px per frame px).
     Training uses the same function, so frames rendered at 640x360, at 320x180 or directly at the
     input size all reach the model the same way.
 
-    >>> img, s = letterbox(np.zeros((360, 640, 3), np.uint8), (192, 320))
+    >>> img, s = fit_to_input(np.zeros((360, 640, 3), np.uint8), (192, 320))
     >>> img.shape, s, int(img[185, 0, 0])
     ((192, 320, 3), 0.5, 114)
     """
@@ -319,7 +319,7 @@ class BundledDetector:
             check_frame(frame, name=f"frame {i}" if len(frames) > 1 else "frame")
         hw = self.input_hw_for([f.shape[:2] for f in frames])
         for frame in frames:
-            image, scale = letterbox(frame, hw)
+            image, scale = fit_to_input(frame, hw)
             batch.append(image)
             scales.append(scale)
             sizes.append(frame.shape[:2])

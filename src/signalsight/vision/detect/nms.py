@@ -18,7 +18,7 @@ import numpy as np
 import supervision as sv
 
 from signalsight.vision.detect.base import empty_detections
-from signalsight.vision.detect.letterbox import LetterboxTransform
+from signalsight.vision.detect.letterboxing import LetterboxTransform
 
 __all__ = [
     "NMS_CONTAINMENT",

@@ -23,7 +23,7 @@ import supervision as sv
 
 from signalsight.vision.detect.base import register_detector
 from signalsight.vision.detect.class_names import VEHICLE_CLASSES, load_names, vehicle_class_ids
-from signalsight.vision.detect.letterbox import letterbox_frames
+from signalsight.vision.detect.letterboxing import letterbox_frames
 from signalsight.vision.detect.nms import NMS_CONTAINMENT, check_containment
 from signalsight.vision.detect.yolo_decode import decode_yolo_tensor, detect_layout
 from signalsight.vision.detect.yolo_options import (

@@ -16,7 +16,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 import supervision as sv
 
-from signalsight.vision.detect.letterbox import LetterboxTransform
+from signalsight.vision.detect.letterboxing import LetterboxTransform
 from signalsight.vision.detect.nms import postprocess
 
 __all__ = [
