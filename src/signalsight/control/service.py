@@ -117,8 +117,12 @@ class ServiceBound:
         return latest
 
     def served_target(self, t_s: float, green: SignalState, to: int) -> int:
-        """``to``, or the stage whose bound comes first where serving ``to`` next would make a
-        stage miss its bound."""
+        """``to``, or, where serving ``to`` next would make a stage miss its bound, the next
+        stage that leaves the most time (the latest end of this green; ties in deadline order).
+        That is the stage whose bound comes first whenever that order can still keep every
+        bound, and another where it cannot: a stage whose demand ended just as the green ended
+        may be the one with the short clearance that keeps the others in time."""
         if t_s <= self.latest_end_s(green, first=to) + _EPS:
             return to
-        return next(k for k in self.order(green) if k != green.stage)
+        others = [k for k in self.order(green) if k != green.stage]
+        return max(others, key=lambda k: self.latest_end_s(green, first=k))
