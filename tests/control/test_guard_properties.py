@@ -428,3 +428,29 @@ def test_sumo_nets_built_by_netgenerate_under_hostile_controllers(tmp_path, seed
     for kind in ("spam", "starve", "faulty"):
         run_case(case, Adversary(kind, n, seed), seconds=600.0)
     run_case(case, FaultySensorMaxPressure(junction, seed, 5.0), seconds=600.0)
+
+
+def test_a_stage_losing_its_demand_as_the_green_ends_does_not_make_another_miss_its_bound():
+    """Found by the property test: three stages, the second with a 4 s amber, a 25 s max cycle
+    that their minimum greens and clearances fill. Stage 2 lost its demand at the moment stage
+    0's green ended (at the latest end that serving 2 next allowed); serving the earliest-deadline
+    stage 1 next (4 s amber) made stage 0 wait 26 s. The guard now serves the stage that leaves
+    the most time (stage 2), and every bound holds."""
+    junction = Junction(
+        stages=(
+            Stage(green="rG", amber_s=3.0, all_red_s=0.0),
+            Stage(green="Gr", amber_s=4.0, all_red_s=0.0),
+            Stage(green="rG", amber_s=3.0, all_red_s=0.0),
+        ),
+        conflicts=ConflictMatrix(
+            foes=(frozenset({1}), frozenset({0})), yields=(frozenset(), frozenset())
+        ),
+        link_lanes=("", ""),
+        link_out_lanes=("", ""),
+    )
+    rules = TimingRules(
+        amber_s=3.0, all_red_s=0.0, min_green_s=5.0, max_green_s=45.0, max_cycle_s=25, n_phases=3
+    )
+    case = Case(junction=junction, rules=rules)
+    seq, _ = run_case(case, Adversary("random", 3, 13), seconds=400.0, tick=1.0, calls_seed=13)
+    assert seq.guard.service_overrides > 0
