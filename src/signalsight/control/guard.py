@@ -9,8 +9,8 @@
 * It bounds every stage's wait, whatever the controller asks: each stage's green starts within
   ``max_cycle_s`` of its previous green start (and within its maximum red after its previous
   green, where :attr:`GuardConfig.max_red_s` sets one). A green is ended in time for that, and a
-  next stage that would make another stage miss its bound is replaced by the stage whose bound
-  comes first (earliest deadline first, which meets every bound whenever any order can; each such
+  next stage that would make another stage miss its bound is replaced by the stage that leaves
+  the most time (the earliest-deadline stage whenever that order can keep every bound; each such
   replacement is counted in :attr:`SignalGuard.service_overrides` and logged). The bound holds
   for every stage with demand (:meth:`SignalGuard.set_calls`, from the detection); without
   detection every stage counts as having demand (a recall on every stage).
