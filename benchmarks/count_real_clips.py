@@ -17,13 +17,14 @@ import sys
 import tempfile
 from pathlib import Path
 
+from signalsight.cli.parsing import parse_pairs
 from signalsight.experiments.evaluate.counting import count_from_options
 from signalsight.provenance import provenance
 
 ROOT = Path(__file__).resolve().parents[1] / "data" / "real-cameras"
 
 
-def run(backend: str, counter: str, options: list[str]) -> list[dict]:
+def run(backend: str, counter: str, options: tuple[tuple[str, object], ...]) -> list[dict]:
     rows = []
     for folder in sorted((ROOT / "counts").iterdir()):
         hand = json.loads((folder / "hand_counts.json").read_text())
@@ -57,7 +58,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--detector-option", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    rows = run(args.backend, args.counter, args.detector_option)
+    try:
+        options = parse_pairs(args.detector_option, "--detector-option")
+        rows = run(args.backend, args.counter, options)
+    except ValueError as exc:
+        print(f"count_real_clips: error: {exc}", file=sys.stderr)
+        return 2
     hand = sum(r["hand"] for r in rows)
     err = sum(abs(r["counted"] - r["hand"]) for r in rows)
     exact = sum(r["counted"] == r["hand"] for r in rows)
