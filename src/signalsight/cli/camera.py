@@ -78,6 +78,7 @@ def calibrate_camera_command(
     if not cv2.imwrite(str(check), draw_calibration(image, cal, grid_m=grid_m)):
         raise ValueError(f"--check {check}: could not write the image (expected .png or .jpg)")
     pose = cal.camera.pose
+    lane_names = [lane.name for lane in cal.lanes]
     summary = {
         "camera": cal.name,
         "calibration": str(out),
@@ -90,7 +91,7 @@ def calibrate_camera_command(
         "pitch_deg": round(pose.pitch_deg, 2),
         "roll_deg": round(pose.roll_deg, 2),
         "hfov_deg": round(cal.camera.intrinsics.hfov_deg, 2),
-        "lanes": [lane.name for lane in cal.lanes],
+        "lanes": lane_names,
         "provenance": record,
     }
     if as_json:
@@ -101,6 +102,6 @@ def calibrate_camera_command(
         f"worst {summary['max_error_px']} px (limit {max_error_px:g}); "
         f"camera {pose.height_m:.1f} m up, pitch {pose.pitch_deg:.1f} deg, "
         f"roll {pose.roll_deg:.1f} deg, field of view "
-        f"{cal.camera.intrinsics.hfov_deg:.0f} deg; lanes: {', '.join(summary['lanes']) or 'none'}"
+        f"{cal.camera.intrinsics.hfov_deg:.0f} deg; lanes: {', '.join(lane_names) or 'none'}"
     )
     err.print(f"wrote {out} and {check}")

@@ -270,7 +270,7 @@ class HealthMonitor:
         raw: object = None
         try:
             raw = self.sensor.read(t_s)
-            raw_counts = getattr(raw, "counts", raw)  # type: ignore[arg-type]
+            raw_counts = getattr(raw, "counts", raw)
             if not isinstance(raw_counts, Mapping):
                 raise TypeError(f"expected counts per lane, got {type(raw_counts).__name__}")
             self._check_sensor_clock(t_s, getattr(raw, "t_s", None))

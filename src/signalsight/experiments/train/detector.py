@@ -183,7 +183,10 @@ def choose_threshold(
                 raise ValueError(f"--val {d}: scene {scene!r} is split={split!r}, not 'val'")
             scenes.append(scene)
         for im in ds.images:
-            det = detector.detect(cv2.imread(str(im.path)))
+            image = cv2.imread(str(im.path))
+            if image is None:
+                raise ValueError(f"--val {d}: {im.path} is not an image OpenCV can read")
+            det = detector.detect(image)
             targets, _, ignores = im.split(min_height_px)
             acc.add(match_frame(det.xyxy, det.confidence, targets, ignores))
     conf, tp = acc.pooled()
@@ -360,8 +363,9 @@ def main(argv: list[str] | None = None) -> int:
         "python": platform.python_version(),
     }
     if args.val:
-        card["validation"] = choose_threshold(args.out, list(args.val), input_hw=run_hw)
-        card["score_threshold"] = card["validation"]["score_threshold"]
+        validation = choose_threshold(args.out, list(args.val), input_hw=run_hw)
+        card["validation"] = validation
+        card["score_threshold"] = validation["score_threshold"]
     card_path = args.out.with_suffix(".json")
     card_path.write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {args.out} ({args.out.stat().st_size / 1024:.0f} KiB) and {card_path}")

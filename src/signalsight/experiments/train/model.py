@@ -133,7 +133,7 @@ def load_darknet_convs(model: Any, weights: Path, cfg: Path) -> dict[str, Any]:
             widths of :data:`BACKBONE_WIDTHS`, or a file too short for them.
     """
     torch = _torch()
-    convs = []
+    convs: list[dict[str, str]] = []
     section = None
     for line in Path(cfg).read_text().splitlines():
         line = line.split("#")[0].strip()

@@ -252,10 +252,10 @@ def _cvat_clips(src: Source, gitdir: Path, out: _Writer, teacher: Any) -> None:
                 human = []
                 if tracks is not None:
                     for box in tracks.iter("box"):
-                        if int(box.get("frame")) == k and box.get("outside") == "0":
+                        if int(box.get("frame", "-1")) == k and box.get("outside") == "0":
                             kind = {a.get("name"): a.text for a in box.iter("attribute")}
                             cls = kind.get("type") or "car"
-                            xyxy = [float(box.get(n)) for n in ("xtl", "ytl", "xbr", "ybr")]
+                            xyxy = [float(box.get(n, "nan")) for n in ("xtl", "ytl", "xbr", "ybr")]
                             human.append((xyxy, cls, box.get("occluded") == "1", False))
                 boxes = np.array([h[0] for h in human], float).reshape(-1, 4)
                 t_xyxy, _ = teacher(frame)
@@ -280,6 +280,8 @@ def _yolo_export(src: Source, gitdir: Path, out: _Writer) -> None:
             continue  # an image with no boxes though vehicles are in it: not a negative
         buf = np.frombuffer(_read(gitdir, src.commit, f), np.uint8)
         image = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        if image is None:
+            raise ValueError(f"{src.name}: {f} is not an image OpenCV can read")
         h, w = image.shape[:2]
         labels = []
         for r in rows:
@@ -297,6 +299,8 @@ def _stills(src: Source, gitdir: Path, out: _Writer, teacher: Any) -> None:
         scene = "singapore-" + prefix.split("_")[1]
         for f in chosen:
             image = cv2.imdecode(np.frombuffer(_read(gitdir, src.commit, f), np.uint8), 1)
+            if image is None:
+                raise ValueError(f"{src.name}: {f} is not an image OpenCV can read")
             xyxy, conf = teacher(image)
             labels = [(b, "car", False, bool(c < 0.4)) for b, c in zip(xyxy, conf, strict=True)]
             # the teacher misses most vehicles here: no part of the frame is taught as

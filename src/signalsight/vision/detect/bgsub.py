@@ -253,7 +253,7 @@ class BgSubDetector:
         self._sample_every = max(1, c.warmup_frames // 40)  # at most ~40 frames kept
         self._n_frames = 0
         self._shape: tuple[int, ...] | None = None
-        self._fg_age = np.zeros(0, np.uint16)
+        self._fg_age: np.ndarray = np.zeros(0, np.uint16)
         k = lambda n: cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max(1, n), max(1, n)))  # noqa: E731
         self._open_k, self._close_k, self._grow_k = k(c.open_px), k(c.close_px), k(9)
 
