@@ -25,6 +25,7 @@ SPLIT = ("vision", "experiments")  # packages drawn by subpackage
 
 
 def module_name(path: Path) -> str:
+    """``src/signalsight/vision/count/__init__.py`` -> ``signalsight.vision.count``."""
     parts = list(path.relative_to(SRC.parent).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
@@ -44,6 +45,10 @@ def room(module: str) -> str:
 
 
 def imports(path: Path) -> set[str]:
+    """Every signalsight name ``path`` imports, at module level or inside a function (not the
+    ones only type checkers see): ``import X`` gives ``X``, ``from X import y`` gives ``X`` and
+    ``X.y`` (``y`` may be a submodule: ``from signalsight.vision import count``). Also what
+    tests/test_import_graph.py checks its rules on."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     guarded: set[int] = set()
     for node in ast.walk(tree):
@@ -55,6 +60,7 @@ def imports(path: Path) -> set[str]:
             continue
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             out.add(node.module)
+            out.update(f"{node.module}.{a.name}" for a in node.names)
         elif isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
     return {m for m in out if m == "signalsight" or m.startswith("signalsight.")}

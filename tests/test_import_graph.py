@@ -4,42 +4,29 @@
 from __future__ import annotations
 
 import ast
+import importlib.util
 from pathlib import Path
 
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "signalsight"
+SCRIPT = SRC.parents[1] / "scripts" / "architecture_diagram.py"
 ALLOWED = {"traffic": {"traffic"}, "control": {"traffic", "control"}}
 PACKAGES = {"traffic", "control", "vision", "sim", "experiments", "serve", "cli"}
 
 
-def _module(path: Path) -> str:
-    rel = path.relative_to(SRC.parent).with_suffix("")
-    parts = list(rel.parts)
-    if parts[-1] == "__init__":
-        parts.pop()
-    return ".".join(parts)
+def _load_walker():
+    """The import walker of scripts/architecture_diagram.py: the diagram and these rules read the
+    imports one way."""
+    spec = importlib.util.spec_from_file_location("architecture_diagram", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def _imports(path: Path) -> set[str]:
-    """Every signalsight module ``path`` imports, at the top or inside a function (not the ones
-    only type checkers see)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    guarded: set[int] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.dump(node.test):
-            guarded.update(id(n) for n in ast.walk(node))
-    out: set[str] = set()
-    for node in ast.walk(tree):
-        if id(node) in guarded:
-            continue
-        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            if node.module.startswith("signalsight"):
-                out.add(node.module)
-                out.update(f"{node.module}.{a.name}" for a in node.names)
-        elif isinstance(node, ast.Import):
-            out.update(a.name for a in node.names if a.name.startswith("signalsight"))
-    return out
+_walker = _load_walker()
+_module = _walker.module_name
+_imports = _walker.imports
 
 
 def _graph() -> dict[str, set[str]]:
