@@ -152,3 +152,58 @@ def test_junction_observers_run_once_every_camera_is_processed():
         ("north", 0.2, {"north": 0.2, "south": 0.2}),
         ("south", 0.2, {"north": 0.2, "south": 0.2}),
     ]
+
+
+class ScoredBlobDetector(BrightBlobDetector):
+    """The blob scored 0.3 (under its 0.5 threshold) in some frames; hands low boxes over
+    only when asked (``min_score``), like the bundled model."""
+
+    scores_below_threshold = True
+    score_threshold = 0.5
+
+    def __init__(self, low_frames):
+        super().__init__()
+        self.low_frames = set(low_frames)
+        self.asked = []
+        self.calls = 0
+
+    def detect_batch(self, frames, *, min_score=None):
+        self.asked.append(min_score)
+        out = []
+        for f in frames:
+            d = self.detect(f)
+            if self.calls in self.low_frames and len(d):
+                d.confidence = np.array([0.3], np.float32)
+                if min_score is None or min_score > 0.3:
+                    d = sv.Detections.empty()
+            out.append(d)
+        self.calls += 1
+        return out
+
+
+def test_pipeline_asks_a_scoring_detector_for_the_trackers_low_boxes():
+    det = ScoredBlobDetector(low_frames=range(3, 12))
+    pipe = camera(det)
+    assert pipe.min_score == 0.1 and pipe.tracker.config.high_confidence == 0.5
+    for k, y in enumerate(range(20, 155, 10)):
+        pipe.process(frame_with_car(y), k / 5.0)
+    assert set(det.asked) == {0.1}
+    assert pipe.totals == {"north": 1}  # the car was scored low while it crossed
+
+
+def test_a_detector_that_cannot_score_lower_is_asked_as_before():
+    det = ScoredBlobDetector(low_frames=range(3, 12))
+    det.scores_below_threshold = False
+    pipe = camera(det)
+    for k, y in enumerate(range(20, 155, 10)):
+        pipe.process(frame_with_car(y), k / 5.0)
+    assert pipe.min_score is None and set(det.asked) == {None}
+    assert pipe.totals == {"north": 0}  # lost while it was low: what the second stage recovers
+
+
+def test_sort_has_no_second_stage_in_the_pipeline():
+    det = ScoredBlobDetector(low_frames=())
+    counter = create_counter(LaneSectors("north", S1, S2), "paper")
+    pipe = CameraPipeline(det, create_tracker("sort", fps=5.0), [counter], name="north")
+    pipe.process(frame_with_car(20), 0.0)
+    assert pipe.min_score is None and det.asked == [None]

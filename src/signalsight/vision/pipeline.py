@@ -11,6 +11,11 @@ What else a run does with each frame hangs on the pipeline as an **observer**
 and counted): the annotated video (:class:`~signalsight.vision.io.video.AnnotatedVideo`), the MOT
 export and the extra counter variants of the evaluation. Observers see the result; they cannot
 change it.
+
+Where the tracker has a second stage (ByteTrack) and the detector can score below its own
+threshold (the bundled model), the pipeline asks the detector for the boxes down to the tracker's
+``low_confidence`` and tells the tracker the detector's threshold (:meth:`Tracker.split_at`): the
+low boxes only keep known vehicles tracked (see :mod:`signalsight.vision.track`).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 import supervision as sv
 
 from signalsight.vision.count import Crossing, LaneCounter, LineZoneCounter
-from signalsight.vision.detect import Detector, check_frame
+from signalsight.vision.detect import Detector, check_frame, operating_threshold
 from signalsight.vision.track import Tracker
 
 __all__ = ["CameraPipeline", "FrameResult", "JunctionPipeline", "PipelineObserver"]
@@ -91,6 +96,13 @@ class CameraPipeline:
         self.observers = tuple(observers)
         self._t_prev: float | None = None
         self.track_s = 0.0  # wall seconds in the tracker (the run's time breakdown)
+        self.min_score = _second_stage(detector, tracker)
+
+    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
+        """The detector's boxes for ``frames``, down to the tracker's floor where it has one."""
+        if self.min_score is None:
+            return self.detector.detect_batch(frames)
+        return self.detector.detect_batch(frames, min_score=self.min_score)  # type: ignore[call-arg]
 
     @property
     def totals(self) -> dict[str, int]:
@@ -101,7 +113,7 @@ class CameraPipeline:
         """Detect, track and count one frame taken at ``t_s`` (strictly increasing)."""
         check_frame(frame, name=f"camera {self.name!r} frame")
         self._check_time(t_s)
-        return self.process_detections(self.detector.detect(frame), frame, t_s)
+        return self.process_detections(self.detect_batch([frame])[0], frame, t_s)
 
     def process_detections(
         self, detections: sv.Detections, frame: np.ndarray | None, t_s: float
@@ -137,6 +149,20 @@ class CameraPipeline:
             reset()
 
 
+def _second_stage(detector: Detector, tracker: Tracker) -> float | None:
+    """The score down to which ``detector`` is asked for boxes for ``tracker``'s second stage (and
+    the tracker split at the detector's threshold), or None where either cannot."""
+    config = getattr(tracker, "config", None)
+    threshold = operating_threshold(detector)
+    if config is None or not getattr(config, "second_stage", False) or threshold is None:
+        return None
+    floor = float(config.low_confidence)
+    if not floor < threshold:
+        return None
+    tracker.split_at(threshold)
+    return floor
+
+
 class JunctionPipeline:
     """The junction's cameras sharing one detector: ``process(frames, t_s)`` per time step.
 
@@ -161,6 +187,12 @@ class JunctionPipeline:
             raise ValueError(
                 f"expected every camera to share one detector object, got {len(detectors)}"
             )
+        floors = {p.min_score for p in cameras.values()}
+        if len(floors) != 1:
+            raise ValueError(
+                f"expected every camera's tracker to ask the detector for the same lowest score, "
+                f"got {sorted(floors, key=str)}"
+            )
         self.cameras = dict(cameras)
         self.detector = next(iter(self.cameras.values())).detector
         self.observers = tuple(observers)
@@ -179,7 +211,7 @@ class JunctionPipeline:
         images = [check_frame(frames[n], name=f"camera {n!r} frame") for n in names]
         for n in names:
             self.cameras[n]._check_time(t_s)
-        batch = self.detector.detect_batch(images)
+        batch = next(iter(self.cameras.values())).detect_batch(images)
         if len(batch) != len(images):
             raise RuntimeError(
                 f"detector {getattr(self.detector, 'name', '?')!r} returned {len(batch)} results "

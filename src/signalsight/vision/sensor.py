@@ -178,6 +178,12 @@ class VisionTimings:
 FrameObserver = Callable[[CameraFrames, Mapping[str, "FrameResult"]], None]
 
 
+def _operating_threshold(inner: object) -> float | None:
+    from signalsight.vision.detect.base import operating_threshold
+
+    return operating_threshold(inner)
+
+
 class TimedDetector:
     """A detector that adds the wall time of its calls to ``busy_s`` (for the time breakdown)."""
 
@@ -197,12 +203,24 @@ class TimedDetector:
         finally:
             self.busy_s += time.perf_counter() - started
 
-    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
+    def detect_batch(
+        self, frames: Sequence[np.ndarray], *, min_score: float | None = None
+    ) -> list[sv.Detections]:
         started = time.perf_counter()
         try:
-            return self.inner.detect_batch(frames)
+            if min_score is None:
+                return self.inner.detect_batch(frames)
+            return self.inner.detect_batch(frames, min_score=min_score)  # type: ignore[call-arg]
         finally:
             self.busy_s += time.perf_counter() - started
+
+    @property
+    def scores_below_threshold(self) -> bool:
+        return _operating_threshold(self.inner) is not None
+
+    @property
+    def score_threshold(self) -> float | None:
+        return _operating_threshold(self.inner)
 
     def reset(self) -> None:
         self.inner.reset()
@@ -232,8 +250,20 @@ class MissingDetector:
     def detect(self, frame: np.ndarray) -> sv.Detections:
         return self._drop(self.inner.detect(frame))
 
-    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
-        return [self._drop(d) for d in self.inner.detect_batch(frames)]
+    def detect_batch(
+        self, frames: Sequence[np.ndarray], *, min_score: float | None = None
+    ) -> list[sv.Detections]:
+        if min_score is None:
+            return [self._drop(d) for d in self.inner.detect_batch(frames)]
+        return [self._drop(d) for d in self.inner.detect_batch(frames, min_score=min_score)]
+
+    @property
+    def scores_below_threshold(self) -> bool:
+        return _operating_threshold(self.inner) is not None
+
+    @property
+    def score_threshold(self) -> float | None:
+        return _operating_threshold(self.inner)
 
     def reset(self) -> None:
         self._rng = np.random.default_rng(self._seed)

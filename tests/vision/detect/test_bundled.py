@@ -122,6 +122,25 @@ def test_batch_equals_single_frames(detector):
     assert detector.detect_batch([]) == []
 
 
+def test_min_score_adds_the_boxes_under_the_threshold_for_a_tracker(detector):
+    """``detect_batch(frames, min_score=s)`` gives the detector's own boxes and those scored in
+    [s, threshold) besides (a tracker's second stage); ``operating_threshold`` finds the card's."""
+    from signalsight.vision.detect import operating_threshold
+
+    assert operating_threshold(detector) == detector.score_threshold
+    rng = np.random.default_rng(1)
+    frames = [rng.integers(0, 255, (360, 640, 3), dtype=np.uint8) for _ in range(2)]
+    own = detector.detect_batch(frames)
+    low = detector.detect_batch(frames, min_score=0.01)
+    extra = 0
+    for a, b in zip(own, low, strict=True):
+        assert (b.confidence >= 0.01).all()
+        high = b.confidence >= detector.score_threshold
+        np.testing.assert_allclose(np.sort(b.confidence[high]), np.sort(a.confidence), atol=1e-6)
+        extra += int((~high).sum())
+    assert extra > 0  # noise frames do score something between 0.01 and the threshold
+
+
 @pytest.mark.parametrize(
     ("frame", "match"),
     [

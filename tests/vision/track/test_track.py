@@ -109,3 +109,72 @@ def test_deepsort_needs_the_frame_and_times_must_increase():
     tracker.update(make_detections([]), t_s=1.0)
     with pytest.raises(ValueError, match="increase"):
         tracker.update(make_detections([]), t_s=0.5)
+
+
+def _scored(boxes_scores):
+    """Detections with a score per box: ``[(box, score), ...]``."""
+    if not boxes_scores:
+        return sv.Detections.empty()
+    xyxy = np.array([b for b, _ in boxes_scores], dtype=np.float32)
+    return sv.Detections(xyxy=xyxy, confidence=np.array([s for _, s in boxes_scores], np.float32))
+
+
+def test_low_boxes_continue_a_confirmed_track_and_start_none():
+    """ByteTrack's second stage: a car the detector scores under its threshold for three frames
+    keeps its id; a low box with no track under it is not in the output, and starts no track."""
+    tracker = create_tracker("bytetrack", fps=FPS)
+    tracker.split_at(0.54)
+    assert tracker.config.high_confidence == tracker.config.activation_confidence == 0.54
+    ghost = ([150, 90, 170, 110], 0.3)  # a low box where no car is, every frame
+    ids, ghosts = [], 0
+    for k in range(10):
+        car = [10 + 6 * k, 20, 40 + 6 * k, 40]
+        score = 0.2 if k in (4, 5, 6) else 0.8
+        out = tracker.update(_scored([(car, score), ghost]), t_s=k / FPS)
+        ids.append([int(i) for i, b in zip(out.tracker_id, out.xyxy, strict=True) if b[0] < 140])
+        ghosts += int(sum(b[0] >= 140 for b in out.xyxy))
+    confirmed = {i for frame in ids for i in frame if i >= 0}
+    assert len(confirmed) == 1, ids
+    assert all(frame == [next(iter(confirmed))] for frame in ids[2:]), ids  # the low frames too
+    assert ghosts == 0
+
+
+def test_without_the_split_a_low_car_is_lost_like_before():
+    """The same car, the detector's own threshold applied first (no second stage): its track
+    is lost in the low frames (what the pipeline did before it asked for low boxes)."""
+    tracker = create_tracker("bytetrack", fps=FPS)
+    seen = []
+    for k in range(10):
+        car = [10 + 6 * k, 20, 40 + 6 * k, 40]
+        boxes = [] if k in (4, 5, 6) else [(car, 0.8)]
+        out = tracker.update(_scored(boxes), t_s=k / FPS)
+        seen.append(len(out))
+    assert seen[4:7] == [0, 0, 0]
+
+
+def test_split_at_refuses_what_it_cannot_do():
+    for name in ("sort", "ocsort", "deepsort"):
+        with pytest.raises(ValueError, match="no second stage"):
+            create_tracker(name, fps=FPS).split_at(0.5)
+    with pytest.raises(ValueError, match=r"threshold in \(0, 1\]"):
+        create_tracker("bytetrack", fps=FPS).split_at(0.0)
+    with pytest.raises(ValueError, match="low_confidence"):
+        TrackerConfig(low_confidence=1.5)
+    assert not TrackerConfig(low_confidence=None).second_stage
+    assert not TrackerConfig(name="deepsort").second_stage
+
+
+@pytest.mark.parametrize(("shift_px", "continued"), [(2, True), (16, False)])
+def test_a_low_box_continues_a_track_only_at_iou_half(shift_px, continued):
+    """ByteTrack's reference second association: IoU >= 0.5 with the predicted box (a 30 px
+    box 2 px off its predicted place: IoU 0.88; 16 px off: IoU 0.30, which the first stage's 0.1
+    would still take)."""
+    tracker = create_tracker("bytetrack", fps=FPS)
+    tracker.split_at(0.54)
+    for k in range(4):  # a parked car, confirmed
+        out = tracker.update(_scored([([50, 20, 80, 50], 0.9)]), t_s=k / FPS)
+    (tid,) = out.tracker_id.tolist()
+    assert tid >= 0
+    low = ([50 + shift_px, 20, 80 + shift_px, 50], 0.3)
+    out = tracker.update(_scored([low]), t_s=4 / FPS)
+    assert (out.tracker_id.tolist() == [tid]) is continued

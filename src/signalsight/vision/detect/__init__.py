@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from signalsight.vision.detect.base import Detector, backend_names, check_frame, create_detector
+from signalsight.vision.detect.base import (
+    Detector,
+    backend_names,
+    check_frame,
+    create_detector,
+    operating_threshold,
+)
 from signalsight.vision.detect.bgsub import BgSubConfig, BgSubDetector
 from signalsight.vision.detect.bundled import (
     BundledConfig,
@@ -66,6 +72,7 @@ __all__ = [
     "match_frame",
     "nms_per_class",
     "nms_vehicles",
+    "operating_threshold",
     "postprocess",
     "vehicle_class_ids",
     "write_random_weights",

@@ -9,6 +9,12 @@ settings that change its output (input size, thresholds, classes), recorded in e
 
 ``detect_batch(frames)`` runs several frames (the four cameras of a junction) in one call; backends
 that can batch a forward pass do, the others loop.
+
+A backend that scores its boxes may also hand over the ones under its operating threshold, for a
+tracker's second stage (:mod:`signalsight.vision.track`): it sets ``scores_below_threshold =
+True``, names its ``score_threshold``, and its ``detect_batch(frames, min_score=s)`` returns the
+boxes scored ``>= s`` as well. :func:`operating_threshold` finds such a detector, through the
+wrappers that time it or drop its boxes.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ __all__ = [
     "check_frame",
     "create_detector",
     "empty_detections",
+    "operating_threshold",
     "register_detector",
 ]
 
@@ -61,6 +68,16 @@ def check_frame(frame: object, *, name: str = "frame") -> np.ndarray:
     if frame.shape[0] == 0 or frame.shape[1] == 0:
         raise ValueError(f"{name}: empty frame of shape {tuple(frame.shape)}")
     return frame
+
+
+def operating_threshold(detector: object) -> float | None:
+    """The detector's own score threshold where it can also give the boxes under it
+    (``detect_batch(frames, min_score=...)``); ``None`` for one that cannot (``bgsub``, the
+    evaluation's ground-truth feeders, a YOLO backend)."""
+    if not getattr(detector, "scores_below_threshold", False):
+        return None
+    threshold = getattr(detector, "score_threshold", None)
+    return None if threshold is None else float(threshold)
 
 
 def empty_detections() -> sv.Detections:

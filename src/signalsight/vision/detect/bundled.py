@@ -310,8 +310,14 @@ class BundledDetector:
     def detect(self, frame: np.ndarray) -> sv.Detections:
         return self.detect_batch([frame])[0]
 
-    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
-        """All ``frames`` in one forward pass (the model has a dynamic batch axis)."""
+    scores_below_threshold = True  # detect_batch(frames, min_score=...): a tracker's low boxes
+
+    def detect_batch(
+        self, frames: Sequence[np.ndarray], *, min_score: float | None = None
+    ) -> list[sv.Detections]:
+        """All ``frames`` in one forward pass (the model has a dynamic batch axis); with
+        ``min_score`` below the threshold, the boxes scored down to it as well (for a tracker's
+        second stage)."""
         if len(frames) == 0:
             return []
         batch, scales, sizes = [], [], []
@@ -330,6 +336,7 @@ class BundledDetector:
             heat = np.concatenate([o[0] for o in outs])
             box = np.concatenate([o[1] for o in outs])
         c = self._config
+        threshold = self._threshold if min_score is None else min(self._threshold, min_score)
         return [
             decode_centernet(
                 heat[i],
@@ -337,7 +344,7 @@ class BundledDetector:
                 scale=scales[i],
                 frame_hw=sizes[i],
                 stride=self._stride,
-                score_threshold=self._threshold,
+                score_threshold=threshold,
                 nms_iou=c.nms_iou,
                 max_detections=c.max_detections,
             )

@@ -251,10 +251,23 @@ class DarknetDetector:
     def detect(self, frame: np.ndarray) -> sv.Detections:
         return self.detect_batch([frame])[0]
 
-    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
-        """All ``frames`` in one forward pass (one ``[B, 3, S, S]`` blob)."""
+    scores_below_threshold = True  # detect_batch(frames, min_score=...): a tracker's low boxes
+
+    @property
+    def score_threshold(self) -> float:
+        """The confidence threshold in use (``conf_threshold``)."""
+        return float(self._config.conf_threshold)
+
+    def detect_batch(
+        self, frames: Sequence[np.ndarray], *, min_score: float | None = None
+    ) -> list[sv.Detections]:
+        """All ``frames`` in one forward pass (one ``[B, 3, S, S]`` blob). With ``min_score`` under
+        ``conf_threshold``, the boxes scored down to it as well (for a tracker's second stage)."""
         if len(frames) == 0:
             return []
+        threshold = self._config.conf_threshold
+        if min_score is not None:
+            threshold = min(threshold, min_score)
         w = self._config.input_size_px
         h = self._config.input_height_px or w
         inputs, transforms = letterbox_frames(frames, (w, h), keep_aspect=self._config.letterbox)
@@ -278,7 +291,7 @@ class DarknetDetector:
                 per_image[k],
                 (w, h),
                 n_classes=len(self.names),
-                conf_threshold=self._config.conf_threshold,
+                conf_threshold=threshold,
                 keep_ids=self.keep_ids,
             )
             results.append(

@@ -154,10 +154,24 @@ class OnnxYoloDetector:
     def detect(self, frame: np.ndarray) -> sv.Detections:
         return self.detect_batch([frame])[0]
 
-    def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
-        """One session call for all frames when the batch dimension is dynamic, else one each."""
+    scores_below_threshold = True  # detect_batch(frames, min_score=...): a tracker's low boxes
+
+    @property
+    def score_threshold(self) -> float:
+        """The confidence threshold in use (``conf_threshold``)."""
+        return float(self._config.conf_threshold)
+
+    def detect_batch(
+        self, frames: Sequence[np.ndarray], *, min_score: float | None = None
+    ) -> list[sv.Detections]:
+        """One session call for all frames when the batch dimension is dynamic, else one each.
+        With ``min_score`` under ``conf_threshold``, the boxes scored down to it as well (for a
+        tracker's second stage)."""
         if len(frames) == 0:
             return []
+        threshold = self._config.conf_threshold
+        if min_score is not None:
+            threshold = min(threshold, min_score)
         h, w = self.input_hw
         images, transforms = letterbox_frames(frames, (w, h), keep_aspect=self._config.letterbox)
         blobs = [img[..., ::-1].transpose(2, 0, 1) for img in images]
@@ -176,7 +190,7 @@ class OnnxYoloDetector:
                 xyxy, conf, cls = decode_yolo_tensor(
                     y,
                     n_classes=len(self.names),
-                    conf_threshold=self._config.conf_threshold,
+                    conf_threshold=threshold,
                     keep_ids=self.keep_ids,
                     layout=self.layout,
                 )

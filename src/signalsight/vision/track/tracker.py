@@ -13,12 +13,27 @@ detections with ``tracker_id`` (``-1`` for tracks not yet confirmed) and ``reset
 All of them take ``fps`` (5 frames/s, the paper's rate) and keep a lost track for ``lost_s``
 seconds whatever the rate (the library counts its buffer in 30 fps frames; we convert). Pass the
 frame's time as ``t_s`` and the trackers use real elapsed time (dropped frames predict further).
+
+**Low-score boxes (ByteTrack's second stage).** ``bytetrack`` matches the boxes under its
+confidence split to the tracks the confident ones left unmatched (the library's ``ocsort`` drops
+them instead: it has no such stage): a vehicle the detector
+is unsure of for a frame or two keeps its track (Zhang et al. 2022, sec. 3). That only works if the
+detector hands such boxes over, and a detector filtering at its own operating threshold does not. So
+a pipeline asks a detector that can score below its threshold for the boxes down to
+``low_confidence`` (0.1, ByteTrack's own), and calls :meth:`Tracker.split_at` with the detector's
+threshold: boxes at or above it are the first stage and may start tracks, the ones below only
+continue a track, and a low box that continues no confirmed track is dropped from the output, so
+what the counters and the approach view see is what the detector's threshold gave plus the low
+boxes that keep a known vehicle in view. As in ByteTrack's reference code (``byte_tracker.py``: the
+second ``linear_assignment`` at IoU distance 0.5), a low box continues a track only at IoU >= 0.5
+(``low_min_iou``) with its predicted box; the library would take the first stage's ``min_iou``
+(0.1 here, for 5 frames/s), which lets a neighbour's unsure box take a track over.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any, cast
 
 import cv2
@@ -56,7 +71,13 @@ class TrackerConfig:
             in ``confirm_s`` (at least 1: 1 at 2 fps, 2 at 5 fps, 3 at 10 fps).
         confirm_s: time to confirm a track where ``min_frames`` is ``None``.
         activation_confidence: minimum detection confidence to start a track.
-        high_confidence: ByteTrack / OC-SORT split between first- and second-stage detections.
+        high_confidence: ByteTrack / OC-SORT split between first- and second-stage detections
+            (where a pipeline sets it from the detector's threshold: :meth:`Tracker.split_at`).
+        low_confidence: ``bytetrack``: the lowest score a pipeline asks the detector for, for the
+            second stage (``None``: only the detector's own boxes; the other trackers have no
+            second stage and ignore it).
+        low_min_iou: the IoU a low box needs with a track's predicted box to continue it (0.5,
+            ByteTrack's reference code).
         appearance_weight: ``deepsort`` only: weight of the colour cue against IoU, in [0, 1].
         appearance_gate: ``deepsort`` only: a pair may match on appearance with little or no
             overlap if its centres are within this many box sizes and its histograms agree.
@@ -70,6 +91,8 @@ class TrackerConfig:
     confirm_s: float = 0.3
     activation_confidence: float = 0.4
     high_confidence: float = 0.5
+    low_confidence: float | None = 0.1
+    low_min_iou: float = 0.5
     appearance_weight: float = 0.4
     appearance_gate: float = 1.0
 
@@ -82,10 +105,18 @@ class TrackerConfig:
             raise ValueError(f"tracker fps must be > 0 frames/s, got {self.fps}")
         if not (math.isfinite(self.lost_s) and self.lost_s >= 0):
             raise ValueError(f"lost_s must be >= 0 s, got {self.lost_s}")
-        for name in ("min_iou", "activation_confidence", "high_confidence", "appearance_weight"):
+        for name in (
+            "min_iou",
+            "activation_confidence",
+            "high_confidence",
+            "appearance_weight",
+            "low_min_iou",
+        ):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {value}")
+        if self.low_confidence is not None and not 0.0 < self.low_confidence < 1.0:
+            raise ValueError(f"low_confidence must be in (0, 1) or None, got {self.low_confidence}")
         if self.min_frames is not None and (
             isinstance(self.min_frames, bool) or self.min_frames < 1
         ):
@@ -101,6 +132,11 @@ class TrackerConfig:
         if self.min_frames is not None:
             return self.min_frames
         return max(1, round(self.confirm_s * self.fps + 1e-9))
+
+    @property
+    def second_stage(self) -> bool:
+        """Whether low-score boxes go to a second stage (``bytetrack`` only)."""
+        return self.name == "bytetrack" and self.low_confidence is not None
 
     @property
     def lost_track_buffer(self) -> int:
@@ -260,8 +296,50 @@ class AppearanceSORTTracker(SORTTracker):
         self._features = {}
 
 
-def _library_tracker(config: TrackerConfig) -> Any:
+class _ByteTrackSecondStage(ByteTrackTracker):
+    """``trackers``' ByteTrack with the reference code's second association: a low box continues
+    a track only at IoU >= ``low_min_iou``, where the library takes ``minimum_iou_threshold`` for
+    both stages. (The library associates twice per ``update``, the confident boxes first; the
+    tests check the behaviour, so a library that changes this fails them.)"""
+
+    tracker_id = None  # type: ignore[assignment]  # not in the library's own registry
+    search_space = None  # type: ignore[assignment]  # not tunable by the library's CLI
+
+    def __init__(self, *, low_min_iou: float, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.low_min_iou = low_min_iou
+        self._stage = 0
+
+    def update(
+        self,
+        detections: sv.Detections,
+        frame: np.ndarray | None = None,
+        timestamp: float | None = None,
+    ) -> sv.Detections:
+        self._stage = 0
+        return super().update(detections, frame, timestamp)
+
+    def _get_associated_indices(
+        self, similarity_matrix: np.ndarray, min_similarity_thresh: float
+    ) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+        self._stage += 1
+        if self._stage == 2:
+            min_similarity_thresh = max(min_similarity_thresh, self.low_min_iou)
+        return super()._get_associated_indices(similarity_matrix, min_similarity_thresh)
+
+
+def _library_tracker(config: TrackerConfig, *, second_stage: bool = False) -> Any:
     buffer, rate = config.lost_track_buffer, config.fps
+    if config.name == "bytetrack" and second_stage:
+        return _ByteTrackSecondStage(
+            low_min_iou=config.low_min_iou,
+            lost_track_buffer=buffer,
+            frame_rate=rate,
+            track_activation_threshold=config.activation_confidence,
+            minimum_consecutive_frames=config.confirm_frames,
+            minimum_iou_threshold=config.min_iou,
+            high_conf_det_threshold=config.high_confidence,
+        )
     if config.name == "bytetrack":
         return ByteTrackTracker(
             lost_track_buffer=buffer,
@@ -297,6 +375,25 @@ class Tracker:
         self.config = config or TrackerConfig()
         self._impl = _library_tracker(self.config)
         self._t_prev: float | None = None
+        self._split: float | None = None
+
+    def split_at(self, threshold: float) -> None:
+        """Take the detector's operating threshold as the split between the first and second
+        stage (and as the score a box needs to start a track); boxes under it that continue no
+        confirmed track are then left out of :meth:`update`'s output (see the module).
+
+        Raises:
+            ValueError: a threshold outside (0, 1], or a tracker without a second stage.
+        """
+        if not self.config.second_stage:
+            raise ValueError(f"tracker {self.config.name!r} has no second stage to split for")
+        if not 0.0 < threshold <= 1.0:
+            raise ValueError(f"expected a detector threshold in (0, 1], got {threshold!r}")
+        self.config = replace(
+            self.config, high_confidence=threshold, activation_confidence=threshold
+        )
+        self._impl = _library_tracker(self.config, second_stage=True)
+        self._split = threshold
 
     @property
     def name(self) -> str:
@@ -333,6 +430,10 @@ class Tracker:
             out = self._impl.update(detections, timestamp=t_s)
         if out.tracker_id is None:
             out.tracker_id = np.full(len(out), -1, dtype=int)
+        if self._split is not None and len(out):
+            keep = (out.tracker_id >= 0) | (default_confidences(out) >= self._split)
+            if not keep.all():
+                out = cast("sv.Detections", out[keep])
         return out
 
     def reset(self) -> None:
