@@ -96,7 +96,7 @@ def count_command(
         print_json(summary.to_dict())
         return
     for name, n in summary.totals.items():
-        err.print(f"{name}: {n} vehicles")
+        err.print(f"{name}: {n} vehicle{'' if n == 1 else 's'}")
     err.print(
         f"{summary.frames} frames at {summary.fps:g} fps ({summary.duration_s:.1f} s) in "
         f"{summary.wall_s:.1f} s; wrote {', '.join(summary.files.values())}"

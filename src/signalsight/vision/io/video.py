@@ -297,7 +297,9 @@ def count_video(
     flows = FlowEstimator(names)
     rows: list[Crossing] = []
     files: dict[str, str] = {}
-    total = None if src.stream else max(1, src.frame_count // every) if src.frame_count else None
+    total = (
+        None if src.stream else max(1, -(-src.frame_count // every)) if src.frame_count else None
+    )
     if max_frames is not None:
         total = min(total, max_frames) if total else max_frames
     frames = 0
