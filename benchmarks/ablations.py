@@ -19,6 +19,7 @@ sweep is still paired.
 
     python benchmarks/ablations.py --seeds 10 --out abl          # 50 camera runs + 10 truth runs
     python benchmarks/ablations.py --seeds 10 --out abl --report  # the table from the store only
+    python benchmarks/ablations.py --seeds 10 --out abl2 --variants clean  # one row, e.g. new code
 """
 
 from __future__ import annotations
@@ -172,13 +173,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=0, help="Dask workers (0: one per core)")
     ap.add_argument("--out", type=Path, required=True, help="the store and ablations.json")
     ap.add_argument("--report", action="store_true", help="no runs: the table from the store")
+    ap.add_argument(
+        "--variants",
+        default=",".join(VARIANTS),
+        help=f"comma-separated variants to run (default all: {','.join(VARIANTS)})",
+    )
     a = ap.parse_args(argv)
+    chosen = [v.strip() for v in a.variants.split(",") if v.strip()]
+    unknown = sorted(set(chosen) - set(VARIANTS))
+    if unknown or not chosen:
+        ap.error(f"--variants expects names among {', '.join(VARIANTS)}, got {a.variants!r}")
     started = time.perf_counter()
     (spec,) = parse_scenarios(a.scenario)
     store = Store(a.out)
     options = _tuned(spec, a.tune_seeds, a.duration, store)
     tasks = _tasks(spec, options, a.seeds, a.duration)
-    flat = [t for seed in range(a.seeds) for ts in tasks.values() for t in ts if t.seed == seed]
+    flat = [
+        t
+        for seed in range(a.seeds)
+        for name, ts in tasks.items()
+        if name in chosen
+        for t in ts
+        if t.seed == seed
+    ]
     if a.report:
         rows = {t.key(): r for t in flat if (r := store.get(t)) is not None}
     else:
