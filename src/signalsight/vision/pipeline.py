@@ -28,7 +28,12 @@ import numpy as np
 import supervision as sv
 
 from signalsight.vision.count import Crossing, LaneCounter, LineZoneCounter
-from signalsight.vision.detect import Detector, check_frame, operating_threshold
+from signalsight.vision.detect.base import (
+    Detector,
+    check_frame,
+    detect_batch_down_to,
+    operating_threshold,
+)
 from signalsight.vision.track import Tracker
 
 __all__ = ["CameraPipeline", "FrameResult", "JunctionPipeline", "PipelineObserver"]
@@ -100,9 +105,7 @@ class CameraPipeline:
 
     def detect_batch(self, frames: Sequence[np.ndarray]) -> list[sv.Detections]:
         """The detector's boxes for ``frames``, down to the tracker's floor where it has one."""
-        if self.min_score is None:
-            return self.detector.detect_batch(frames)
-        return self.detector.detect_batch(frames, min_score=self.min_score)  # type: ignore[call-arg]
+        return detect_batch_down_to(self.detector, frames, self.min_score)
 
     @property
     def totals(self) -> dict[str, int]:
@@ -152,9 +155,8 @@ class CameraPipeline:
 def _second_stage(detector: Detector, tracker: Tracker) -> float | None:
     """The score down to which ``detector`` is asked for boxes for ``tracker``'s second stage (and
     the tracker split at the detector's threshold), or None where either cannot."""
-    config = getattr(tracker, "config", None)
-    threshold = operating_threshold(detector)
-    if config is None or not getattr(config, "second_stage", False) or threshold is None:
+    config, threshold = tracker.config, operating_threshold(detector)
+    if not config.second_stage or threshold is None or config.low_confidence is None:
         return None
     floor = float(config.low_confidence)
     if not floor < threshold:

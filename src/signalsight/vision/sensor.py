@@ -178,13 +178,31 @@ class VisionTimings:
 FrameObserver = Callable[[CameraFrames, Mapping[str, "FrameResult"]], None]
 
 
-def _operating_threshold(inner: object) -> float | None:
-    from signalsight.vision.detect.base import operating_threshold
+class _Wrapper:
+    """A detector around ``self.inner``: it scores below its threshold where ``inner`` can, at
+    ``inner``'s threshold (imported when asked: this module stays light)."""
 
-    return operating_threshold(inner)
+    inner: Any
+
+    @property
+    def scores_below_threshold(self) -> bool:
+        return self.score_threshold is not None
+
+    @property
+    def score_threshold(self) -> float | None:
+        from signalsight.vision.detect.base import operating_threshold
+
+        return operating_threshold(self.inner)
+
+    def _inner_batch(
+        self, frames: Sequence[np.ndarray], min_score: float | None
+    ) -> list[sv.Detections]:
+        from signalsight.vision.detect.base import detect_batch_down_to
+
+        return detect_batch_down_to(self.inner, frames, min_score)
 
 
-class TimedDetector:
+class TimedDetector(_Wrapper):
     """A detector that adds the wall time of its calls to ``busy_s`` (for the time breakdown)."""
 
     def __init__(self, inner: Detector) -> None:
@@ -208,25 +226,15 @@ class TimedDetector:
     ) -> list[sv.Detections]:
         started = time.perf_counter()
         try:
-            if min_score is None:
-                return self.inner.detect_batch(frames)
-            return self.inner.detect_batch(frames, min_score=min_score)  # type: ignore[call-arg]
+            return self._inner_batch(frames, min_score)
         finally:
             self.busy_s += time.perf_counter() - started
-
-    @property
-    def scores_below_threshold(self) -> bool:
-        return _operating_threshold(self.inner) is not None
-
-    @property
-    def score_threshold(self) -> float | None:
-        return _operating_threshold(self.inner)
 
     def reset(self) -> None:
         self.inner.reset()
 
 
-class MissingDetector:
+class MissingDetector(_Wrapper):
     """A detector that loses each of the inner detector's boxes with probability ``rate``
     (seeded): missed detections injected through the sensor, for ablations."""
 
@@ -253,17 +261,7 @@ class MissingDetector:
     def detect_batch(
         self, frames: Sequence[np.ndarray], *, min_score: float | None = None
     ) -> list[sv.Detections]:
-        if min_score is None:
-            return [self._drop(d) for d in self.inner.detect_batch(frames)]
-        return [self._drop(d) for d in self.inner.detect_batch(frames, min_score=min_score)]
-
-    @property
-    def scores_below_threshold(self) -> bool:
-        return _operating_threshold(self.inner) is not None
-
-    @property
-    def score_threshold(self) -> float | None:
-        return _operating_threshold(self.inner)
+        return [self._drop(d) for d in self._inner_batch(frames, min_score)]
 
     def reset(self) -> None:
         self._rng = np.random.default_rng(self._seed)

@@ -31,6 +31,7 @@ __all__ = [
     "backend_names",
     "check_frame",
     "create_detector",
+    "detect_batch_down_to",
     "empty_detections",
     "operating_threshold",
     "register_detector",
@@ -78,6 +79,16 @@ def operating_threshold(detector: object) -> float | None:
         return None
     threshold = getattr(detector, "score_threshold", None)
     return None if threshold is None else float(threshold)
+
+
+def detect_batch_down_to(
+    detector: Any, frames: Sequence[np.ndarray], min_score: float | None
+) -> list[sv.Detections]:
+    """``detector.detect_batch(frames)``, asking for the boxes down to ``min_score`` where one is
+    given (a detector :func:`operating_threshold` names)."""
+    if min_score is None:
+        return list(detector.detect_batch(frames))
+    return list(detector.detect_batch(frames, min_score=min_score))
 
 
 def empty_detections() -> sv.Detections:

@@ -45,6 +45,8 @@ from trackers.core.sort.tracklet import SORTTracklet
 from trackers.core.sort.utils import _get_alive_tracklets
 from trackers.utils.detections import default_confidences
 
+from signalsight.vision.track.bytetrack import SecondStageByteTrack
+
 __all__ = [
     "TRACKER_NAMES",
     "AppearanceSORTTracker",
@@ -296,59 +298,20 @@ class AppearanceSORTTracker(SORTTracker):
         self._features = {}
 
 
-class _ByteTrackSecondStage(ByteTrackTracker):
-    """``trackers``' ByteTrack with the reference code's second association: a low box continues
-    a track only at IoU >= ``low_min_iou``, where the library takes ``minimum_iou_threshold`` for
-    both stages. (The library associates twice per ``update``, the confident boxes first; the
-    tests check the behaviour, so a library that changes this fails them.)"""
-
-    tracker_id = None  # type: ignore[assignment]  # not in the library's own registry
-    search_space = None  # type: ignore[assignment]  # not tunable by the library's CLI
-
-    def __init__(self, *, low_min_iou: float, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self.low_min_iou = low_min_iou
-        self._stage = 0
-
-    def update(
-        self,
-        detections: sv.Detections,
-        frame: np.ndarray | None = None,
-        timestamp: float | None = None,
-    ) -> sv.Detections:
-        self._stage = 0
-        return super().update(detections, frame, timestamp)
-
-    def _get_associated_indices(
-        self, similarity_matrix: np.ndarray, min_similarity_thresh: float
-    ) -> tuple[list[tuple[int, int]], list[int], list[int]]:
-        self._stage += 1
-        if self._stage == 2:
-            min_similarity_thresh = max(min_similarity_thresh, self.low_min_iou)
-        return super()._get_associated_indices(similarity_matrix, min_similarity_thresh)
-
-
 def _library_tracker(config: TrackerConfig, *, second_stage: bool = False) -> Any:
     buffer, rate = config.lost_track_buffer, config.fps
-    if config.name == "bytetrack" and second_stage:
-        return _ByteTrackSecondStage(
-            low_min_iou=config.low_min_iou,
-            lost_track_buffer=buffer,
-            frame_rate=rate,
-            track_activation_threshold=config.activation_confidence,
-            minimum_consecutive_frames=config.confirm_frames,
-            minimum_iou_threshold=config.min_iou,
-            high_conf_det_threshold=config.high_confidence,
-        )
     if config.name == "bytetrack":
-        return ByteTrackTracker(
-            lost_track_buffer=buffer,
-            frame_rate=rate,
-            track_activation_threshold=config.activation_confidence,
-            minimum_consecutive_frames=config.confirm_frames,
-            minimum_iou_threshold=config.min_iou,
-            high_conf_det_threshold=config.high_confidence,
-        )
+        kwargs: dict[str, Any] = {
+            "lost_track_buffer": buffer,
+            "frame_rate": rate,
+            "track_activation_threshold": config.activation_confidence,
+            "minimum_consecutive_frames": config.confirm_frames,
+            "minimum_iou_threshold": config.min_iou,
+            "high_conf_det_threshold": config.high_confidence,
+        }
+        if second_stage:
+            return SecondStageByteTrack(low_min_iou=config.low_min_iou, **kwargs)
+        return ByteTrackTracker(**kwargs)
     if config.name == "sort":
         return SORTTracker(
             lost_track_buffer=buffer,
