@@ -275,6 +275,7 @@ _APPROACH_COLUMNS = (
     ("condition", "condition"),
     ("queue MAE (veh)", "queue_veh_mae"),
     ("mean true queue (veh)", "mean_true_queue_veh"),
+    ("mean seen queue (veh)", "mean_seen_queue_veh"),
     ("queue MAE (m)", "queue_m_mae"),
     ("arrival MAE (s)", "arrival_s_mae"),
     ("arrivals matched", "arrivals_matched"),

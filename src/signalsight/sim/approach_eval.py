@@ -58,6 +58,7 @@ class ApproachErrors:
     occupancy_abs: list[float] = field(default_factory=list)
     eta_abs: list[float] = field(default_factory=list)
     true_queued: int = 0
+    seen_queued: int = 0
     missed: int = 0
     unmatched: int = 0
     true_moving: int = 0
@@ -70,6 +71,7 @@ class ApproachErrors:
             self.queue_m_abs.append(abs(s.queue_m - t.queue_m))
             self.occupancy_abs.append(abs(s.occupancy - t.occupancy))
             self.true_queued += t.halted_veh
+            self.seen_queued += s.halted_veh
             self.true_moving += len(t.approaching)
             errors, missed, unmatched = match_arrivals(s, t)
             self.eta_abs += errors
@@ -86,6 +88,9 @@ class ApproachErrors:
             "queue_m_mae": mean(self.queue_m_abs),
             "mean_true_queue_veh": (
                 round(self.true_queued / len(self.queue_abs), 3) if self.queue_abs else None
+            ),
+            "mean_seen_queue_veh": (
+                round(self.seen_queued / len(self.queue_abs), 3) if self.queue_abs else None
             ),
             "arrival_s_mae": mean(self.eta_abs),
             "arrivals_matched": len(self.eta_abs),

@@ -82,6 +82,50 @@ def test_new_and_unconfirmed_tracks_count_as_moving_and_old_ones_are_forgotten()
     assert est.read(5.0).approaching == ()
 
 
+def _two_queued_then(est: ApproachEstimator, last: dict[int, float]) -> None:
+    """Cars 1 and 2 halted 0 and 8 m from the line for 2 s, then a frame with ``last`` only."""
+    for k in range(10):
+        est.update(
+            k * 0.2,
+            np.array([_px(0.0 + CENTRE_TO_FRONT_M), _px(8.0 + CENTRE_TO_FRONT_M)]),
+            np.array([1, 2]),
+        )
+    ids = list(last)
+    est.update(
+        2.0,
+        np.array([_px(last[i] + CENTRE_TO_FRONT_M) for i in ids]).reshape(-1, 2),
+        np.array(ids, dtype=int),
+    )
+
+
+def test_a_halted_vehicle_missed_in_one_frame_is_still_queued():
+    est = ApproachEstimator(RULER)
+    _two_queued_then(est, {1: 0.0})  # the detector missed car 2 in the latest frame
+    a = est.read(2.0)
+    assert a.halted_veh == 2
+    assert a.queue_m == pytest.approx(8.0 + 2 * CENTRE_TO_FRONT_M)
+    for k in range(11, 19):
+        est.update(k * 0.2, np.array([_px(0.0 + CENTRE_TO_FRONT_M)]), np.array([1]))
+    assert est.read(3.6).halted_veh == 1  # car 2 unseen for 1.6 s: gone
+
+
+def test_a_held_vehicle_seen_again_under_a_new_id_is_one_vehicle():
+    est = ApproachEstimator(RULER)
+    _two_queued_then(est, {1: 0.0, 9: 8.0})  # car 2 back as track 9: a new id, no speed yet
+    a = est.read(2.0)
+    assert a.halted_veh + len(a.approaching) == 2
+
+
+def test_a_moving_vehicle_missed_in_one_frame_moves_on_and_is_gone_past_the_line():
+    est = ApproachEstimator(RULER)
+    _feed(est, 7, [20.0 - 2.0 * k for k in range(8)])  # 10 m/s, 6 m out at 1.4 s
+    est.update(1.6, np.zeros((0, 2)), np.zeros(0, dtype=int))
+    (v,) = est.read(1.6).approaching
+    assert v.distance_m == pytest.approx(4.0) and v.speed_m_s == pytest.approx(10.0)
+    est.update(2.2, np.zeros((0, 2)), np.zeros(0, dtype=int))
+    assert est.read(2.2).approaching == ()  # 8 m in 0.8 s: across the line
+
+
 def test_time_since_the_last_crossing():
     est = ApproachEstimator(RULER)
     assert est.read(1.0).since_crossing_s == float("inf")
@@ -104,6 +148,7 @@ def test_approach_errors_summary():
     assert s["samples"] == 2
     assert s["queue_veh_mae"] == 1.0
     assert s["mean_true_queue_veh"] == 2.0
+    assert s["mean_seen_queue_veh"] == 1.0  # the bias the MAE hides: it reads short
 
 
 class _Boxes:

@@ -40,6 +40,7 @@ def pool_errors(parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "queue_veh_mae": "samples",
         "queue_m_mae": "samples",
         "mean_true_queue_veh": "samples",
+        "mean_seen_queue_veh": "samples",
         "occupancy_mae": "samples",
         "arrival_s_mae": "arrivals_matched",
     }

@@ -1,6 +1,12 @@
 """What a camera sees of an approach beyond the counting line: distance, speed and arrival of each
 tracked vehicle, the queue, and how often the zone before the stop line is occupied.
 
+A detector misses a vehicle in some frames. A tracked vehicle missing from the latest frame but
+seen within ``FORGET_S`` is still read: a halted one where it stood, a moving one where its speed
+has taken it since (gone if that is past the stop line), unless a vehicle seen in the latest frame
+is within ``SAME_VEHICLE_M`` of it (the same vehicle under a new track id). Without this hold a
+queue reads short by the share of its vehicles the detector misses in that one frame.
+
 A lane's :class:`LaneRuler` is the camera's calibration of that lane: image points of its centre
 line (at the height of box centres) with their distance to the stop line, as a surveyor marks a
 lane in the image. A box centre's distance to the stop line is read off the ruler (projection onto
@@ -34,7 +40,8 @@ __all__ = ["CENTRE_TO_FRONT_M", "ApproachEstimator", "LaneRuler", "lane_ruler"]
 CENTRE_TO_FRONT_M = 2.4  # a box centre is the middle of a car; the stop line is met by its front
 SPEED_WINDOW_S = 1.0  # speeds from the distances of the last second
 NEW_TRACK_SPEED_M_S = 10.0  # a vehicle seen once has no speed yet: taken as moving
-FORGET_S = 1.5  # a track unseen this long is gone
+FORGET_S = 1.5  # a track unseen this long is gone; until then it is held where it was
+SAME_VEHICLE_M = 3.0  # a held vehicle this near one seen now is that one (two queued cars: >= 6 m)
 
 
 @dataclass(frozen=True)
@@ -135,25 +142,39 @@ class ApproachEstimator:
             del self._tracks[tid]
 
     def read(self, t_s: float) -> LaneApproach:
-        """The lane as last seen, and the occupancy since the previous read."""
-        halted, queue_m, moving = 0, 0.0, []
+        """The lane as last seen (vehicles missed in the latest frame held, see the module), and
+        the occupancy since the previous read."""
+        halted: list[float] = []
+        moving: list[Approaching] = []
+        held: list[tuple[float, float | None]] = []  # (distance now, speed; None: halted)
+        now = self._t
         for tr in self._tracks.values():
             t_last, d = tr.samples[-1]
-            if self._t is None or t_last < self._t:
-                continue  # not in the latest frame
             speed = _speed(tr.samples)
-            if speed is not None and speed < HALT_SPEED_M_S:
-                halted += 1
-                queue_m = max(queue_m, d + 2 * CENTRE_TO_FRONT_M)
-            else:
-                moving.append(Approaching(d, NEW_TRACK_SPEED_M_S if speed is None else speed))
+            if now is None or t_last >= now:
+                if speed is not None and speed < HALT_SPEED_M_S:
+                    halted.append(d)
+                else:
+                    moving.append(Approaching(d, NEW_TRACK_SPEED_M_S if speed is None else speed))
+            elif speed is not None and speed < HALT_SPEED_M_S:
+                held.append((d, None))
+            elif speed is not None and d - speed * (now - t_last) > 0.0:
+                held.append((d - speed * (now - t_last), speed))
         moving += [Approaching(d, NEW_TRACK_SPEED_M_S) for d in self._untracked]
+        seen = np.array(halted + [a.distance_m for a in moving], dtype=np.float64)
+        for d, speed in held:
+            if len(seen) and float(np.abs(seen - d).min()) < SAME_VEHICLE_M:
+                continue
+            if speed is None:
+                halted.append(d)
+            else:
+                moving.append(Approaching(d, speed))
         occupancy = self._occupied / self._frames if self._frames else 0.0
         self._frames = self._occupied = 0
         last = self._last_crossing_s
         return LaneApproach(
-            halted_veh=halted,
-            queue_m=queue_m,
+            halted_veh=len(halted),
+            queue_m=max(halted) + 2 * CENTRE_TO_FRONT_M if halted else 0.0,
             approaching=tuple(sorted(moving, key=lambda a: a.distance_m)),
             occupancy=min(occupancy, 1.0),
             since_crossing_s=math.inf if last is None else max(t_s - last, 0.0),
