@@ -109,6 +109,15 @@ def test_a_halted_vehicle_missed_in_one_frame_is_still_queued():
     assert est.read(3.6).halted_veh == 1  # car 2 unseen for 1.6 s: gone
 
 
+def test_a_vehicle_gone_from_the_stop_zone_after_a_crossing_is_not_held():
+    est = ApproachEstimator(RULER)
+    _two_queued_then(est, {2: 8.0})  # car 1 left the line and the lane counted a crossing
+    est.crossed(2.0)
+    a = est.read(2.0)
+    assert a.halted_veh == 1
+    assert a.queue_m == pytest.approx(8.0 + 2 * CENTRE_TO_FRONT_M)
+
+
 def test_a_held_vehicle_seen_again_under_a_new_id_is_one_vehicle():
     est = ApproachEstimator(RULER)
     _two_queued_then(est, {1: 0.0, 9: 8.0})  # car 2 back as track 9: a new id, no speed yet

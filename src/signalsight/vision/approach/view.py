@@ -4,8 +4,10 @@ tracked vehicle, the queue, and how often the zone before the stop line is occup
 A detector misses a vehicle in some frames. A tracked vehicle missing from the latest frame but
 seen within ``FORGET_S`` is still read: a halted one where it stood, a moving one where its speed
 has taken it since (gone if that is past the stop line), unless a vehicle seen in the latest frame
-is within ``SAME_VEHICLE_M`` of it (the same vehicle under a new track id). Without this hold a
-queue reads short by the share of its vehicles the detector misses in that one frame.
+is within ``SAME_VEHICLE_M`` of it (the same vehicle under a new track id) or it was last seen in
+the stop zone and the lane has counted a crossing since (it is the vehicle that crossed: a box past
+the stop line reads 0 m and no speed). Without this hold a queue reads short by the share of its
+vehicles the detector misses in that one frame.
 
 A lane's :class:`LaneRuler` is the camera's calibration of that lane: image points of its centre
 line (at the height of box centres) with their distance to the stop line, as a surveyor marks a
@@ -147,7 +149,7 @@ class ApproachEstimator:
         halted: list[float] = []
         moving: list[Approaching] = []
         held: list[tuple[float, float | None]] = []  # (distance now, speed; None: halted)
-        now = self._t
+        now, crossed_s = self._t, self._last_crossing_s
         for tr in self._tracks.values():
             t_last, d = tr.samples[-1]
             speed = _speed(tr.samples)
@@ -156,6 +158,8 @@ class ApproachEstimator:
                     halted.append(d)
                 else:
                     moving.append(Approaching(d, NEW_TRACK_SPEED_M_S if speed is None else speed))
+            elif crossed_s is not None and crossed_s >= t_last and d <= STOP_ZONE_M:
+                continue  # the vehicle the lane counted across the line
             elif speed is not None and speed < HALT_SPEED_M_S:
                 held.append((d, None))
             elif speed is not None and d - speed * (now - t_last) > 0.0:
