@@ -160,6 +160,7 @@ def test_evaluate_approach_scores_the_cameras_per_condition(capsys):
     assert [r["condition"] for r in body["rows"]] == ["day", "fog"]
     for r in body["rows"]:
         assert r["samples"] >= 25 and r["queue_veh_mae"] is not None
+        assert r["mean_seen_queue_veh"] is not None and r["mean_true_queue_veh"] is not None
         assert r["arrivals_matched"] > 0 and r["arrival_s_mae"] < 5.0
     assert body["seeds"] == [0] and "command" in body["provenance"]
 
