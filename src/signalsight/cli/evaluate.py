@@ -237,7 +237,8 @@ def evaluate_approach_command(
     as_json: opt.Json = False,
 ) -> None:
     """How well the cameras see each approach: MAE of the queue (vehicles, metres), of the
-    arrival times (s), of the stop-zone occupancy, per condition, against SUMO's truth.
+    arrival times (s), of the stop-zone occupancy, and the mean queue seen beside the true one,
+    per condition, against SUMO's truth.
 
     Example: signalsight evaluate approach --conditions day,night --seeds 0-2 --geometry clicked
     """
