@@ -6,8 +6,8 @@ seen within ``FORGET_S`` is still read: a halted one where it stood, a moving on
 has taken it since (gone if that is past the stop line), unless a vehicle seen in the latest frame
 is within ``SAME_VEHICLE_M`` of it (the same vehicle under a new track id) or it was last seen in
 the stop zone and the lane has counted a crossing since (it is the vehicle that crossed: a box past
-the stop line reads 0 m and no speed). Without this hold a queue reads short by the share of its
-vehicles the detector misses in that one frame.
+the stop line reads 0 m and no speed). Without this hold the view drops, in every frame, the
+vehicles the detector missed in that frame.
 
 A lane's :class:`LaneRuler` is the camera's calibration of that lane: image points of its centre
 line (at the height of box centres) with their distance to the stop line, as a surveyor marks a
@@ -175,13 +175,12 @@ class ApproachEstimator:
                 moving.append(Approaching(d, speed))
         occupancy = self._occupied / self._frames if self._frames else 0.0
         self._frames = self._occupied = 0
-        last = self._last_crossing_s
         return LaneApproach(
             halted_veh=len(halted),
             queue_m=max(halted) + 2 * CENTRE_TO_FRONT_M if halted else 0.0,
             approaching=tuple(sorted(moving, key=lambda a: a.distance_m)),
             occupancy=min(occupancy, 1.0),
-            since_crossing_s=math.inf if last is None else max(t_s - last, 0.0),
+            since_crossing_s=math.inf if crossed_s is None else max(t_s - crossed_s, 0.0),
         )
 
 
