@@ -7,12 +7,13 @@ what is left to change is the model.
 
 Per input size, the detector runs once on every image at a floor threshold (``--floor``, 0.05);
 greedy matching takes detections by descending score, so every higher threshold is a prefix of
-that one list (:func:`~signalsight.vision.detect.evaluate.best_f1_threshold` uses the same fact).
+that one list (:func:`~signalsight.vision.detect.evaluate.precision_recall_curve`).
 Reported per size and data set:
 
 - AP50, and precision / recall at the model card's threshold (what the default runs);
 - precision / recall at the threshold with the best F1 on the validation scenes (``--val``,
-  never reported elsewhere): a threshold chosen without looking at the benchmark;
+  never reported elsewhere; chosen as the training's ``choose_threshold`` chooses it, at this
+  size): a threshold chosen without looking at the benchmark;
 - the highest recall with precision >= 0.90, the highest precision with recall >= 0.85 (``-``:
   never reached), and the recall at the floor (what the model finds at all);
 - the median milliseconds of one ``detect`` call over the benchmark's images in this run (one
@@ -30,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import sys
 import time
@@ -38,17 +38,19 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
+from signalsight.cli.parsing import parse_seeds, parse_size
 from signalsight.provenance import provenance
 from signalsight.vision.detect import (
     MetricsAccumulator,
+    average_precision,
+    best_f1_threshold,
     create_detector,
     load_dataset,
     match_frame,
+    precision_recall_curve,
 )
-from signalsight.vision.detect.evaluate import average_precision, best_f1_threshold
 
 TARGET_PRECISION = 0.90
 TARGET_RECALL = 0.85
@@ -56,42 +58,22 @@ TARGET_RECALL = 0.85
 
 def parse_sizes(text: str) -> list[tuple[int, int]]:
     """``"448x256,640x352"`` -> ``[(448, 256), (640, 352)]`` (width x height, multiples of 32)."""
-    sizes = []
-    for part in text.split(","):
-        try:
-            w, h = (int(v) for v in part.lower().split("x"))
-        except ValueError:
-            raise ValueError(f"--sizes expects WIDTHxHEIGHT[,...], got {part!r}") from None
-        if w <= 0 or h <= 0 or w % 32 or h % 32:
-            raise ValueError(f"--sizes: width and height must be multiples of 32, got {part}")
-        sizes.append((w, h))
+    sizes = [parse_size(part, "--sizes") for part in text.split(",")]
+    for w, h in sizes:
+        if w % 32 or h % 32:
+            raise ValueError(f"--sizes: width and height must be multiples of 32, got {w}x{h}")
     return sizes
 
 
-def parse_seeds(text: str) -> list[int]:
-    if "-" in text:
-        a, b = (int(v) for v in text.split("-", 1))
-        return list(range(a, b + 1))
-    return [int(v) for v in text.split(",")]
-
-
 def operating_points(
-    conf: np.ndarray,
-    is_tp: np.ndarray,
-    n_targets: int,
-    card_threshold: float,
-    val_threshold: float | None,
+    acc: MetricsAccumulator, card_threshold: float, val_threshold: float | None
 ) -> dict[str, Any]:
     """The figures of one (size, data set) from detections pooled at the floor threshold."""
-    order = np.argsort(-conf, kind="stable")
-    conf, tp = conf[order], is_tp[order]
-    ctp = np.cumsum(tp)
-    precision = ctp / np.arange(1, len(tp) + 1) if len(tp) else np.zeros(0)
-    recall = ctp / n_targets if len(tp) else np.zeros(0)
-    last = np.r_[conf[1:] < conf[:-1], True] if len(conf) else np.zeros(0, bool)
+    conf, tp = acc.pooled()
+    score, precision, recall, last = precision_recall_curve(conf, tp, acc.n_targets)
 
     def at(threshold: float) -> dict[str, float | None]:
-        k = int(np.searchsorted(-conf, -threshold, side="right"))  # detections with conf >= thr
+        k = int(np.searchsorted(-score, -threshold, side="right"))  # detections >= threshold
         if k == 0:
             return {"threshold": round(threshold, 3), "precision": None, "recall": 0.0}
         return {
@@ -102,57 +84,48 @@ def operating_points(
 
     ok_p = last & (precision >= TARGET_PRECISION)
     ok_r = last & (recall >= TARGET_RECALL)
-    best_r = round(float(recall[ok_p].max()), 4) if ok_p.any() else None
-    best_p = round(float(precision[ok_r].max()), 4) if ok_r.any() else None
     return {
-        "targets": n_targets,
-        "ap50": round(average_precision(conf, tp, n_targets), 4),
+        "targets": acc.n_targets,
+        "ap50": round(average_precision(conf, tp, acc.n_targets), 4),
         "at_card_threshold": at(card_threshold),
         "at_val_f1_threshold": None if val_threshold is None else at(val_threshold),
-        "best_recall_at_precision_0.90": best_r,
-        "best_precision_at_recall_0.85": best_p,
+        "best_recall_at_precision_0.90": round(float(recall[ok_p].max()), 4)
+        if ok_p.any()
+        else None,
+        "best_precision_at_recall_0.85": round(float(precision[ok_r].max()), 4)
+        if ok_r.any()
+        else None,
         "recall_at_floor": round(float(recall[-1]), 4) if len(recall) else 0.0,
     }
 
 
-def _pool_dataset(det: Any, root: Path, min_height_px: float, timings: list[float] | None):
-    dataset = load_dataset(root)
-    acc = MetricsAccumulator(0.5)
-    for image in dataset.images:
-        frame = cv2.imread(str(image.path), cv2.IMREAD_COLOR)
-        if frame is None:
-            raise ValueError(f"{image.path}: not an image OpenCV can read")
-        t0 = time.perf_counter()
-        d = det.detect(frame)
-        if timings is not None:
-            timings.append((time.perf_counter() - t0) * 1000.0)
-        targets, _, ignores = image.split(min_height_px)
-        acc.add(match_frame(d.xyxy, d.confidence, targets, ignores))
-    conf, tp = acc.pooled()
-    return conf, tp, acc.n_targets
-
-
-def _pool_renders(det: Any, seeds: Sequence[int], n_frames: int):
+def _pool_renders(det: Any, seeds: Sequence[int], n_frames: int) -> MetricsAccumulator:
     from signalsight.sim.dataset import labelled_frames
 
-    acc = MetricsAccumulator(0.5)
+    acc = MetricsAccumulator()
     for seed in seeds:
         batch: list[Any] = []
         for lf in labelled_frames(seed, "day", split="eval", n_frames=n_frames, fps=5.0):
             batch.append(lf)
-            if len(batch) == 4:
-                for f, d in zip(batch, det.detect_batch([b.image for b in batch]), strict=True):
-                    acc.add(
-                        match_frame(
-                            d.xyxy,
-                            d.confidence,
-                            [o.box_xyxy for o in f.targets],
-                            [o.box_xyxy for o in f.ignored],
-                        )
-                    )
-                batch = []
-    conf, tp = acc.pooled()
-    return conf, tp, acc.n_targets
+            if len(batch) < 4:
+                continue
+            for f, d in zip(batch, det.detect_batch([b.image for b in batch]), strict=True):
+                targets = [o.box_xyxy for o in f.targets]
+                acc.add(match_frame(d.xyxy, d.confidence, targets, [o.box_xyxy for o in f.ignored]))
+            batch = []
+    return acc
+
+
+def _timed(detect: Callable[[np.ndarray], Any], ms: list[float]) -> Callable[[np.ndarray], Any]:
+    """``detect``, appending each call's wall milliseconds to ``ms``."""
+
+    def timed(frame: np.ndarray) -> Any:
+        t0 = time.perf_counter()
+        out = detect(frame)
+        ms.append((time.perf_counter() - t0) * 1000.0)
+        return out
+
+    return timed
 
 
 def run(
@@ -165,24 +138,23 @@ def run(
     on_row: Callable[[dict[str, Any]], None] = lambda row: None,
 ) -> list[dict[str, Any]]:
     threshold = create_detector("bundled").score_threshold  # the model card's
+    benchmark = load_dataset(dataset)
     rows = []
     for w, h in sizes:
         det = create_detector("bundled", input_width_px=w, input_height_px=h, score_threshold=floor)
         row: dict[str, Any] = {"input": f"{w}x{h}"}
         val_thr = None
-        if val is not None:
-            conf, tp, n = _pool_dataset(det, val, 32.0, None)
-            val_thr = best_f1_threshold(conf, tp, n)[0]
-            row["val_f1_threshold"] = None if math.isnan(val_thr) else round(val_thr, 3)
-            if math.isnan(val_thr):
-                val_thr = None
+        if val is not None:  # as the training chooses its threshold (choose_threshold)
+            pooled = load_dataset(val).pooled_matches(det.detect, 32.0)
+            val_thr = best_f1_threshold(*pooled.pooled(), pooled.n_targets)[0]
+            row["val_f1_threshold"] = round(val_thr, 3)
         timings: list[float] = []
-        conf, tp, n = _pool_dataset(det, dataset, 32.0, timings)
-        row["real"] = operating_points(conf, tp, n, threshold, val_thr)
+        acc = benchmark.pooled_matches(_timed(det.detect, timings), 32.0)
+        row["real"] = operating_points(acc, threshold, val_thr)
         row["median_detect_ms"] = round(statistics.median(timings), 1)
         if render_seeds:
-            conf, tp, n = _pool_renders(det, render_seeds, render_frames)
-            row["renders_day"] = operating_points(conf, tp, n, threshold, val_thr)
+            acc = _pool_renders(det, render_seeds, render_frames)
+            row["renders_day"] = operating_points(acc, threshold, val_thr)
         rows.append(row)
         on_row(row)
     return rows
@@ -235,7 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(argv)
     try:
         sizes = parse_sizes(a.sizes)
-        seeds = parse_seeds(a.render_seeds) if a.render_seeds else []
+        seeds = list(parse_seeds(a.render_seeds)) if a.render_seeds else []
         from signalsight.vision.render import check_split
 
         for s in seeds:

@@ -19,6 +19,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from signalsight.cli.parsing import parse_size
 from signalsight.experiments.evaluate.detection_dataset import evaluate_dataset
 from signalsight.provenance import provenance
 from signalsight.vision.detect import create_detector, load_dataset
@@ -36,15 +37,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(argv)
     size: dict[str, int] = {}
     if a.input:
-        parts = a.input.lower().split("x")
-        if len(parts) != 2 or not all(v.isdigit() for v in parts):
-            print(f"error: --input expects WIDTHxHEIGHT, got {a.input!r}", file=sys.stderr)
-            return 2
-        w, h = int(parts[0]), int(parts[1])
         try:
+            w, h = parse_size(a.input, "--input")
             create_detector("bundled", input_width_px=w, input_height_px=h)
         except ValueError as exc:
-            print(f"error: --input: {exc}", file=sys.stderr)
+            print(f"error: {exc}", file=sys.stderr)
             return 2
         size = {"input_width_px": w, "input_height_px": h}
     rows = []
@@ -83,11 +80,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("| data | threshold | targets | precision | recall | AP50 |")
     print("|---|---|---:|---:|---:|---:|")
     for r in rows:
-        name = (
-            Path(r["dataset"]).name
-            if Path(r["dataset"]).parent.name != "real-train"
-            else ("real-train/" + Path(r["dataset"]).name)
-        )
+        path = Path(r["dataset"]).resolve()
+        name = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
         print(
             f"| {name} | {r['threshold']} | {r['targets']} | {r['precision']:.2f} "
             f"| {r['recall']:.2f} | {r['ap50']:.2f} |"

@@ -25,40 +25,31 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from signalsight.cli.parsing import parse_seeds, parse_size
 from signalsight.provenance import provenance
-from signalsight.vision.detect import create_detector
-from signalsight.vision.detect.evaluate import _inside_fraction as inside_fraction
-from signalsight.vision.detect.evaluate import box_iou
+from signalsight.vision.detect import box_iou, create_detector, match_frame
 
 
 def classify(
     det_xyxy: np.ndarray, conf: np.ndarray, targets: np.ndarray, ignored: np.ndarray
 ) -> tuple[collections.Counter[str], np.ndarray]:
     """The false positives of one frame by class, and which targets were found."""
-    iou = box_iou(det_xyxy, targets)
-    iou_ign = box_iou(det_xyxy, ignored)
-    inside = inside_fraction(det_xyxy, ignored) if len(ignored) else np.zeros((len(det_xyxy), 0))
-    taken = np.zeros(len(targets), bool)
+    m = match_frame(det_xyxy, conf, targets, ignored)
+    assert m.fp_index is not None and m.target_found is not None
+    fp = np.asarray(det_xyxy, float).reshape(-1, 4)[m.fp_index]
+    iou = box_iou(fp, targets).max(axis=1, initial=0.0)
+    iou_ign = box_iou(fp, ignored).max(axis=1, initial=0.0)
     out: collections.Counter[str] = collections.Counter()
-    for i in np.argsort(-conf, kind="stable"):
-        if len(targets):
-            cand = np.where(taken, -1.0, iou[i])
-            j = int(np.argmax(cand))
-            if cand[j] >= 0.5:
-                taken[j] = True
-                continue
-        if len(ignored) and (iou_ign[i].max() >= 0.5 or inside[i].max() >= 0.5):
-            continue
-        best = iou[i].max() if len(targets) else 0.0
+    for best, best_ign in zip(iou, iou_ign, strict=True):
         if best >= 0.5:
             out["duplicate"] += 1
         elif best >= 0.2:
             out["loose"] += 1
-        elif len(ignored) and iou_ign[i].max() >= 0.2:
+        elif best_ign >= 0.2:
             out["near ignored"] += 1
         else:
             out["background"] += 1
-    return out, taken
+    return out, m.target_found
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -70,12 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print JSON with the versions")
     a = p.parse_args(argv)
     try:
-        w, h = (int(v) for v in a.input.lower().split("x"))
-        if "-" in a.seeds:
-            lo, hi = (int(v) for v in a.seeds.split("-", 1))
-            seeds = list(range(lo, hi + 1))
-        else:
-            seeds = [int(v) for v in a.seeds.split(",")]
+        w, h = parse_size(a.input, "--input")
+        seeds = parse_seeds(a.seeds)
         from signalsight.vision.render import check_split
 
         for s in seeds:

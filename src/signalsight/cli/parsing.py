@@ -21,6 +21,7 @@ __all__ = [
     "parse_pairs",
     "parse_seeds",
     "parse_settings",
+    "parse_size",
     "parse_words",
     "split_names",
 ]
@@ -127,6 +128,18 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     if not out:
         raise ValueError(f"--seeds expects at least one seed, got {text!r}")
     return tuple(dict.fromkeys(out))
+
+
+def parse_size(text: str, option: str) -> tuple[int, int]:
+    """``"448x256"`` -> ``(448, 256)``: a width and a height in pixels, both > 0.
+
+    >>> parse_size("640X352", "--input")
+    (640, 352)
+    """
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() and int(p) > 0 for p in parts):
+        raise ValueError(f"{option} expects WIDTHxHEIGHT in pixels, like '448x256', got {text!r}")
+    return int(parts[0]), int(parts[1])
 
 
 def parse_floats(text: str, option: str) -> tuple[float, ...]:

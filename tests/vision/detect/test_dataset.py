@@ -80,3 +80,24 @@ def test_unknown_scene_is_refused(tmp_path):
     ds = load_dataset(make_dataset(tmp_path))
     with pytest.raises(ValueError, match="expected some of a, b"):
         ds.select(("c",))
+
+
+def test_pooled_matches_scores_every_image_and_names_an_unreadable_one(tmp_path):
+    import supervision as sv
+
+    ds = load_dataset(make_dataset(tmp_path))
+
+    def detect(frame):  # one box on image 1's 34-px car, one on nothing; the same on every frame
+        assert frame.shape == (48, 64, 3)
+        boxes = np.array([[2, 2, 22, 36], [40, 30, 50, 40]], float)
+        return sv.Detections(xyxy=boxes, confidence=np.array([0.9, 0.3]))
+
+    acc = ds.pooled_matches(detect, min_height_px=32)
+    assert (acc.n_frames, acc.n_targets) == (3, 1)
+    conf, tp = acc.pooled()
+    assert tp.sum() == 1 and (~tp).sum() == 5  # the car once; the empty box on 3, the car box on 2
+    more = ds.pooled_matches(detect, min_height_px=32, into=acc)
+    assert more is acc and acc.n_frames == 6
+    (tmp_path / "img" / "b1.png").write_bytes(b"not a png")
+    with pytest.raises(ValueError, match=r"b1.png: not an image OpenCV can read"):
+        ds.pooled_matches(detect)

@@ -81,3 +81,22 @@ def test_iou_and_bad_shapes():
         match_frame(GT, [0.5], GT)
     with pytest.raises(ValueError, match="iou_threshold"):
         match_frame(GT, [0.5] * 3, GT, iou_threshold=0.0)
+
+
+def test_the_false_positives_are_named_by_their_index_and_the_curve_is_the_sweep():
+    from signalsight.vision.detect import precision_recall_curve
+
+    ign = [[60, 0, 70, 10]]
+    det = [[100, 0, 110, 10], GT[0], [60, 0, 70, 10], [5, 0, 15, 10], GT[1]]
+    conf = [0.2, 0.9, 0.8, 0.7, 0.6]
+    m = match_frame(det, conf, GT, ign)
+    assert sorted(m.fp_index.tolist()) == [0, 3]  # not the one on the ignore box
+    score, precision, recall, last = precision_recall_curve(m.confidence, m.is_tp, m.n_targets)
+    assert score.tolist() == [0.9, 0.7, 0.6, 0.2]
+    assert precision.tolist() == pytest.approx([1.0, 0.5, 2 / 3, 0.5])
+    assert recall.tolist() == pytest.approx([1 / 3, 1 / 3, 2 / 3, 2 / 3])
+    assert last.all()
+    for k, threshold in enumerate(score):  # each prefix is what that threshold would score
+        keep = np.asarray(conf) >= threshold
+        again = match_frame(np.asarray(det)[keep], np.asarray(conf)[keep], GT, ign)
+        assert again.tp / (again.tp + again.fp) == pytest.approx(precision[k])

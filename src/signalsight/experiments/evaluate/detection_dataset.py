@@ -172,10 +172,7 @@ def evaluate_dataset(
             for frame in _frames_before(image, warmup):
                 det = detector.detect(frame)
         else:
-            still = cv2.imread(str(image.path), cv2.IMREAD_COLOR)
-            if still is None:
-                raise ValueError(f"{image.path}: not an image OpenCV can read")
-            det = probe.detect(still)
+            det = probe.detect(image.read())
         per_scene[image.scene].add(image, det, min_height_px)
         overall.add(image, det, min_height_px)
         if on_image is not None:

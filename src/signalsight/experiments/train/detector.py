@@ -157,14 +157,11 @@ def choose_threshold(
     """The score threshold with the best F1 on the validation datasets (scenes marked ``val``:
     never trained on, never reported), from one run of ``model`` at ``input_hw`` and a low
     threshold."""
-    import cv2
-
     from signalsight.vision.detect import (
         BundledDetector,
         MetricsAccumulator,
         best_f1_threshold,
         load_dataset,
-        match_frame,
     )
 
     detector = BundledDetector(
@@ -182,13 +179,10 @@ def choose_threshold(
             if split != "val":
                 raise ValueError(f"--val {d}: scene {scene!r} is split={split!r}, not 'val'")
             scenes.append(scene)
-        for im in ds.images:
-            image = cv2.imread(str(im.path))
-            if image is None:
-                raise ValueError(f"--val {d}: {im.path} is not an image OpenCV can read")
-            det = detector.detect(image)
-            targets, _, ignores = im.split(min_height_px)
-            acc.add(match_frame(det.xyxy, det.confidence, targets, ignores))
+        try:
+            ds.pooled_matches(detector.detect, min_height_px, into=acc)
+        except ValueError as exc:
+            raise ValueError(f"--val {d}: {exc}") from None
     conf, tp = acc.pooled()
     t, p, r, f1 = best_f1_threshold(conf, tp, acc.n_targets)
     return {

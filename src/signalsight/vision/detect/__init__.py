@@ -32,6 +32,7 @@ from signalsight.vision.detect.evaluate import (
     best_f1_threshold,
     box_iou,
     match_frame,
+    precision_recall_curve,
 )
 from signalsight.vision.detect.letterboxing import LetterboxTransform, letterbox
 from signalsight.vision.detect.nms import nms_per_class, nms_vehicles, postprocess
@@ -74,6 +75,7 @@ __all__ = [
     "nms_vehicles",
     "operating_threshold",
     "postprocess",
+    "precision_recall_curve",
     "vehicle_class_ids",
     "write_random_weights",
     "yolov4_tiny_cfg",

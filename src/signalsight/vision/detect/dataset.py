@@ -22,11 +22,14 @@ the targets and ignore boxes that :func:`~signalsight.vision.detect.evaluate.mat
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from signalsight.vision.detect.evaluate import MetricsAccumulator, match_frame
 
 __all__ = ["DetectionDataset", "LabelledImage", "load_dataset"]
 
@@ -58,6 +61,15 @@ class LabelledImage:
         index = np.flatnonzero(is_target)
         return self.boxes[is_target], index, self.boxes[~is_target]
 
+    def read(self) -> np.ndarray:
+        """The frame, BGR (ValueError naming the file where OpenCV cannot read it)."""
+        import cv2
+
+        frame = cv2.imread(str(self.path), cv2.IMREAD_COLOR)
+        if frame is None:
+            raise ValueError(f"{self.path}: not an image OpenCV can read")
+        return frame
+
 
 @dataclass(frozen=True)
 class DetectionDataset:
@@ -70,6 +82,23 @@ class DetectionDataset:
     @property
     def scene_names(self) -> tuple[str, ...]:
         return tuple(dict.fromkeys(im.scene for im in self.images))
+
+    def pooled_matches(
+        self,
+        detect: Callable[[np.ndarray], Any],
+        min_height_px: float = 0.0,
+        into: MetricsAccumulator | None = None,
+    ) -> MetricsAccumulator:
+        """``detect`` (a frame -> ``supervision.Detections``) run on every image and matched at
+        IoU 0.5 to its targets at least ``min_height_px`` tall, pooled (into ``into`` where given,
+        for several datasets): from a low threshold, one run gives every higher threshold's
+        figures (:func:`~signalsight.vision.detect.evaluate.precision_recall_curve`)."""
+        acc = MetricsAccumulator() if into is None else into
+        for image in self.images:
+            det = detect(image.read())
+            targets, _, ignores = image.split(min_height_px)
+            acc.add(match_frame(det.xyxy, det.confidence, targets, ignores))
+        return acc
 
     def select(self, scenes: tuple[str, ...]) -> DetectionDataset:
         """The images of ``scenes`` only (ValueError naming an unknown one)."""

@@ -27,6 +27,7 @@ __all__ = [
     "best_f1_threshold",
     "box_iou",
     "match_frame",
+    "precision_recall_curve",
 ]
 
 
@@ -80,13 +81,15 @@ def _inside_fraction(det: np.ndarray, region: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class FrameMatch:
     """One frame's matching: the kept detections' confidences, whether each is a true positive,
-    the number of targets, how many detections were ignored, and which targets were found."""
+    the number of targets, how many detections were ignored, which targets were found, and which
+    of the given detections (their indices, in the order given) are the false positives."""
 
     confidence: np.ndarray
     is_tp: np.ndarray
     n_targets: int
     n_ignored: int = 0
     target_found: np.ndarray | None = None
+    fp_index: np.ndarray | None = None
 
     @property
     def tp(self) -> int:
@@ -134,7 +137,7 @@ def match_frame(
     iou_ign = box_iou(det, ign)
     inside_ign = _inside_fraction(det, ign) if len(ign) else np.zeros((len(det), 0))
     taken = np.zeros(len(tgt), bool)
-    keep_conf, keep_tp = [], []
+    keep_conf, keep_tp, fp_index = [], [], []
     n_ignored = 0
     for i in range(len(det)):
         if len(tgt):
@@ -152,8 +155,14 @@ def match_frame(
             continue
         keep_conf.append(conf[i])
         keep_tp.append(False)
+        fp_index.append(int(order[i]))
     return FrameMatch(
-        np.array(keep_conf, float), np.array(keep_tp, bool), len(tgt), n_ignored, taken
+        np.array(keep_conf, float),
+        np.array(keep_tp, bool),
+        len(tgt),
+        n_ignored,
+        taken,
+        np.array(fp_index, int),
     )
 
 
@@ -188,26 +197,43 @@ def best_f1_threshold(
     """The confidence threshold with the best F1 over detections pooled from a low threshold, and
     the precision, recall and F1 there: ``(threshold, precision, recall, f1)``.
 
-    Greedy matching takes detections by descending confidence, so the matches of every higher
-    threshold are the first ones of the pooled list: one matching serves the whole sweep.
+    One matching serves the whole sweep (:func:`precision_recall_curve`).
 
     >>> best_f1_threshold(np.array([0.9, 0.8, 0.5, 0.4]), np.array([True, True, False, True]), 4)
     (0.4, 0.75, 0.75, 0.75)
     """
+    if n_targets <= 0 or len(np.asarray(confidence)) == 0:
+        return math.nan, math.nan, math.nan, math.nan
+    conf, precision, recall, last = precision_recall_curve(confidence, is_tp, n_targets)
+    f1 = np.where(recall > 0, 2 * precision * recall / np.maximum(precision + recall, 1e-12), 0.0)
+    k = int(np.flatnonzero(last)[np.argmax(f1[last])])
+    return float(conf[k]), float(precision[k]), float(recall[k]), float(f1[k])
+
+
+def precision_recall_curve(
+    confidence: np.ndarray, is_tp: np.ndarray, n_targets: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Detections pooled from a low threshold, by descending score: ``(score, precision, recall,
+    last)``, where element k is what the threshold ``score[k]`` keeps (the first k + 1) and
+    ``last[k]`` is true where the next score is lower (a threshold keeps all of a tied score, so
+    only those k are thresholds one can set).
+
+    Greedy matching takes detections by descending confidence, so the matches of every higher
+    threshold are the first ones of the pooled list: one matching serves the whole sweep.
+
+    >>> s, p, r, last = precision_recall_curve(np.array([0.5, 0.9]), np.array([False, True]), 2)
+    >>> s.tolist(), p.tolist(), r.tolist(), last.tolist()
+    ([0.9, 0.5], [1.0, 0.5], [0.5, 0.5], [True, True])
+    """
     conf = np.asarray(confidence, float)
     tp = np.asarray(is_tp, bool)
-    if n_targets <= 0 or len(conf) == 0:
-        return math.nan, math.nan, math.nan, math.nan
     order = np.argsort(-conf, kind="stable")
     conf, tp = conf[order], tp[order]
     ctp = np.cumsum(tp)
     precision = ctp / np.arange(1, len(tp) + 1)
-    recall = ctp / n_targets
-    f1 = np.where(ctp > 0, 2 * precision * recall / np.maximum(precision + recall, 1e-12), 0.0)
-    # only where the next detection has a lower score: a threshold keeps all of a tied score
-    last = np.r_[conf[1:] < conf[:-1], True]
-    k = int(np.flatnonzero(last)[np.argmax(f1[last])])
-    return float(conf[k]), float(precision[k]), float(recall[k]), float(f1[k])
+    recall = ctp / n_targets if n_targets > 0 else np.full(len(tp), math.nan)
+    last = np.r_[conf[1:] < conf[:-1], True] if len(conf) else np.zeros(0, bool)
+    return conf, precision, recall, last
 
 
 @dataclass(frozen=True)
