@@ -96,6 +96,7 @@ def test_pooled_matches_scores_every_image_and_names_an_unreadable_one(tmp_path)
     assert (acc.n_frames, acc.n_targets) == (3, 1)
     conf, tp = acc.pooled()
     assert tp.sum() == 1 and (~tp).sum() == 5  # the car once; the empty box on 3, the car box on 2
+    assert sorted(conf.tolist()) == [0.3, 0.3, 0.3, 0.9, 0.9, 0.9]
     more = ds.pooled_matches(detect, min_height_px=32, into=acc)
     assert more is acc and acc.n_frames == 6
     (tmp_path / "img" / "b1.png").write_bytes(b"not a png")
